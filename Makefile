@@ -1,0 +1,103 @@
+# turingwalk: the whole study as a Make pipeline.
+#   make all    set up .venv and regenerate everything under $(BUILD)
+#   make test   run the test suite
+#   make bench  speed/memory measurements → $(BUILD)/bench/*.json
+# Stages: extract → validate / simulate → metrics, render → survey, synthetic → analysis.
+
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DELETE_ON_ERROR:
+
+BUILD ?= build
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+SEED ?= 20240601
+PARTICIPANTS ?= 691
+export TURINGWALK_BUILD := $(BUILD)
+
+STAMP := $(BUILD)/.stamps
+CONDITIONS := HO GT VFH
+# Experiment ids, read from the committed experiment config (one "id" per experiment).
+EXPERIMENTS := $(shell sed -n 's/.*"id": *"\([^"]*\)".*/\1/p' scenes/experiments.json 2>/dev/null)
+RUNS := $(foreach c,$(CONDITIONS),$(foreach e,$(EXPERIMENTS),$(BUILD)/runs/$(c)/$(e)/trajectories.csv))
+
+SCENES_SRC := $(wildcard scenes/*.py) pipeline/extract.py
+MODEL_SRC := $(wildcard pipeline/model/*.py) $(wildcard pipeline/planners/*.py) scenes/model.json
+SIM_SRC := pipeline/simulate.py pipeline/experiments.py scenes/experiments.json $(MODEL_SRC)
+RENDER_SRC := $(wildcard render/*.py)
+SURVEY_SRC := $(wildcard survey/*.py) $(shell find survey/web -type f -not -path '*/node_modules/*' 2>/dev/null)
+ANALYSIS_SRC := $(wildcard analysis/*.py)
+
+.PHONY: all venv extract validate simulate metrics render survey synthetic analysis test bench clean help
+
+all: extract validate metrics render survey analysis
+	@echo "turingwalk: study regenerated under $(BUILD)/ — open $(BUILD)/analysis/report.html, $(BUILD)/metrics_report.md, $(BUILD)/videos/index.html"
+
+help:
+	@sed -n '1,8p' Makefile
+
+# --- environment --------------------------------------------------------------------------
+venv: $(VENV)/.installed
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/pip install -q --upgrade pip
+	$(VENV)/bin/pip install -q -e '.[dev]'
+	touch $@
+
+# --- stage 1: trajectories and obstacle maps from the annotations -------------------------
+extract: $(STAMP)/extract
+$(STAMP)/extract: $(VENV)/.installed $(SCENES_SRC)
+	$(PY) -m pipeline extract --out $(BUILD)
+	@mkdir -p $(@D) && touch $@
+
+# --- stage 2a: the pedestrian model against the benchmark --------------------------------
+validate: $(BUILD)/validation/ade_fde.csv
+$(BUILD)/validation/ade_fde.csv: $(STAMP)/extract $(MODEL_SRC) pipeline/validation.py
+	$(PY) -m pipeline validate --build $(BUILD)
+
+# --- stage 2b: HO / GT / VFH runs, one target per run (make -j runs them in parallel) -----
+simulate: $(RUNS)
+$(BUILD)/runs/%/trajectories.csv: $(STAMP)/extract $(SIM_SRC)
+	$(PY) -m pipeline simulate --run $* --build $(BUILD)
+
+metrics: $(BUILD)/metrics.csv
+$(BUILD)/metrics.csv: $(RUNS) pipeline/metrics.py pipeline/metrics_report.py $(ANALYSIS_SRC)
+	$(PY) -m pipeline metrics --build $(BUILD)
+
+# --- stage 3: survey videos ---------------------------------------------------------------
+render: $(BUILD)/videos/key.csv
+$(BUILD)/videos/key.csv: $(RUNS) $(RENDER_SRC)
+	$(PY) -m render --build $(BUILD)
+
+# --- the questionnaire site ---------------------------------------------------------------
+survey: $(BUILD)/survey/index.html
+$(BUILD)/survey/index.html: $(BUILD)/videos/key.csv $(SURVEY_SRC)
+	$(PY) -m survey build --build $(BUILD)
+
+# --- stage 4: survey statistics (on synthetic respondents until real ones exist) ----------
+synthetic: $(BUILD)/survey_data/synthetic/responses.csv
+$(BUILD)/survey_data/synthetic/responses.csv: $(BUILD)/videos/key.csv survey/simulate.py
+	$(PY) -m survey simulate --participants $(PARTICIPANTS) --seed $(SEED) \
+	    --key $(BUILD)/videos/key.csv --out $(BUILD)/survey_data/synthetic
+
+analysis: $(BUILD)/analysis/report.html
+$(BUILD)/analysis/report.html: $(BUILD)/survey_data/synthetic/responses.csv $(ANALYSIS_SRC)
+	$(PY) -m analysis survey --participants $(BUILD)/survey_data/synthetic/participants.csv \
+	    --responses $(BUILD)/survey_data/synthetic/responses.csv \
+	    --key $(BUILD)/videos/key.csv --out $(BUILD)/analysis --seed $(SEED)
+
+# --- checks -------------------------------------------------------------------------------
+test: $(VENV)/.installed
+	$(PY) -m pytest -q -n 2
+
+bench: $(VENV)/.installed $(STAMP)/extract
+	@mkdir -p $(BUILD)/bench
+	$(PY) -m pipeline.bench --build $(BUILD)
+	$(PY) -m render.bench --build $(BUILD)
+	$(PY) -m analysis.bench --build $(BUILD)
+	$(PY) -m survey.bench --build $(BUILD)
+	@ls -1 $(BUILD)/bench/*.json
+
+clean:
+	rm -rf $(BUILD)

@@ -1,0 +1,46 @@
+"""One exception type for bad input, carrying where the problem is.
+
+CLIs catch :class:`InputError`, print ``str(err)`` as one line to stderr and exit with
+status 2, after making sure no partial output was written.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class InputError(Exception):
+    """Bad input: names the file, the line or row, and the field."""
+
+    def __init__(self, message: str, *, path: str | Path | None = None,
+                 line: int | None = None, field: str | None = None):
+        self.path = None if path is None else str(path)
+        self.line = line
+        self.field = field
+        self.message = message
+        super().__init__(self.__str__())
+
+    def __str__(self) -> str:
+        where = []
+        if self.path is not None:
+            where.append(self.path)
+        if self.line is not None:
+            where.append(f"line {self.line}")
+        if self.field is not None:
+            where.append(f"field {self.field!r}")
+        prefix = ":".join(where[:2]) if where else ""
+        if len(where) == 3:
+            prefix += f" ({where[2]})"
+        elif len(where) == 1 and self.field is not None:
+            prefix = f"field {self.field!r}"
+        return f"{prefix}: {self.message}" if prefix else self.message
+
+
+def run_cli(main, argv=None) -> int:
+    """Run ``main(argv)``; turn :class:`InputError` into one line on stderr and exit 2."""
+    import sys
+
+    try:
+        return int(main(argv) or 0)
+    except InputError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2

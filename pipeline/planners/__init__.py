@@ -1,0 +1,32 @@
+"""Robot planners behind one interface (:mod:`pipeline.planners.base`).
+
+``get_planner("GT")`` and ``get_planner("VFH")`` give the study's two planners; any other
+name of the form ``"package.module:ClassName"`` loads a user's own planner class, so a new
+planner plugs into the simulation, metrics, videos and survey without touching this package.
+"""
+from __future__ import annotations
+
+import importlib
+
+from pipeline.planners.base import Command, Observation, Planner
+
+BUILTIN = {
+    "GT": "pipeline.planners.gt:GTPlanner",
+    "VFH": "pipeline.planners.vfh:VFHPlanner",
+}
+
+
+def get_planner(name: str, **kwargs) -> Planner:
+    """Instantiate a planner by condition name or ``"module:Class"`` path."""
+    target = BUILTIN.get(name, name)
+    if ":" not in target:
+        raise ValueError(f"unknown planner {name!r}: use one of {sorted(BUILTIN)} or 'module:Class'")
+    module_name, cls_name = target.split(":", 1)
+    cls = getattr(importlib.import_module(module_name), cls_name)
+    planner = cls(**kwargs)
+    if not isinstance(planner, Planner):
+        raise TypeError(f"{target} does not implement the Planner interface (name, reset, plan)")
+    return planner
+
+
+__all__ = ["Command", "Observation", "Planner", "get_planner", "BUILTIN"]
