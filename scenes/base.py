@@ -61,7 +61,10 @@ class ObstacleMap:
         return self.grid[i, j] & inside
 
     def distance_to(self, xy: np.ndarray) -> np.ndarray:
-        """Metres from each world point to the closest obstacle (exact to half a cell)."""
+        """Metres from each world point to the closest obstacle (exact to half a cell;
+        ``inf`` when the map has no obstacle)."""
+        if not self.grid.any():
+            return np.full(np.shape(xy)[:-1], np.inf)
         p = self.closest_point(xy)
         return np.linalg.norm(np.asarray(xy, dtype=float) - p, axis=-1)
 

@@ -1,0 +1,74 @@
+"""``python -m analysis survey ...``: validate a survey export, run the statistics, write a report."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from pipeline.atomic import atomic_dir
+from pipeline.errors import run_cli
+
+
+def survey_main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m analysis survey",
+        description="Survey statistics (export format v1) → stats.json, figures, report.html.")
+    ap.add_argument("--participants", required=True, help="participants.csv")
+    ap.add_argument("--responses", required=True, help="responses.csv")
+    ap.add_argument("--key", required=True, help="videos key.csv")
+    ap.add_argument("--out", required=True, help="output folder (replaced atomically)")
+    ap.add_argument("--seed", type=int, required=True, help="bootstrap seed")
+    ap.add_argument("--bootstrap", type=int, default=100, help="iterations (default 100)")
+    ap.add_argument("--bootstrap-size", type=int, default=152,
+                    help="participants per iteration, drawn without replacement (default 152)")
+    ap.add_argument("--posthoc", choices=("dunn", "mann_whitney"), default="dunn",
+                    help="post-hoc after Kruskal-Wallis, Bonferroni-adjusted (default dunn)")
+    ap.add_argument("--exclude-invalid", action="store_true",
+                    help="drop participants with invalid data instead of refusing")
+    ap.add_argument("--include-incomplete", action="store_true",
+                    help="keep participants with completed = false (default: excluded)")
+    args = ap.parse_args(argv)
+
+    from analysis.report import write_report
+    from analysis.schema import ExportError, load_export
+    from analysis.survey_analysis import analyse
+
+    try:
+        export = load_export(args.participants, args.responses, args.key,
+                             exclude_invalid=args.exclude_invalid,
+                             include_incomplete=args.include_incomplete)
+    except ExportError as err:
+        for p in err.problems:
+            print(f"problem: {p}", file=sys.stderr)
+        raise
+    for reason, ids in export.excluded.items():
+        print(f"excluded {len(ids)} participant(s): {reason}", file=sys.stderr)
+    if args.exclude_invalid:
+        for p in export.problems:
+            print(f"excluded because: {p}", file=sys.stderr)
+    stats = analyse(export, seed=args.seed, n_boot=args.bootstrap,
+                    boot_size=args.bootstrap_size, posthoc=args.posthoc,
+                    progress=sys.stderr.isatty())
+    stats["input"] = {"participants": str(args.participants), "responses": str(args.responses),
+                      "key": str(args.key)}
+    stats["sample"]["problems"] = [str(p) for p in export.problems]
+    with atomic_dir(Path(args.out)) as tmp:
+        write_report(stats, tmp)
+    print(f"wrote {Path(args.out) / 'report.html'}", file=sys.stderr)
+    return 0
+
+
+COMMANDS = {"survey": survey_main}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
+        print("usage: python -m analysis survey --participants P --responses R --key K "
+              "--out DIR --seed S [--help]", file=sys.stderr)
+        return 0 if argv and argv[0] in ("-h", "--help") else 2
+    return COMMANDS[argv[0]](argv[1:])
+
+
+if __name__ == "__main__":
+    raise SystemExit(run_cli(main))

@@ -1,0 +1,239 @@
+"""Render the survey statistics: ``stats.json``, paper-like figures and ``report.html``.
+
+Figures (PNG, embedded in the HTML):
+
+* ``fig4_weird.png`` — like the paper's Fig. 4: % of trials judged weird per condition, and
+  (hatched) % weird with the robot identified (GT, VFH); bootstrap mean ± sd.
+* ``fig5_mean_ranks.png`` — like Fig. 5: Kruskal–Wallis mean ranks with comparison intervals
+  per question (WM, HLCA, NCA); bootstrap means; non-overlap ⇔ significant difference.
+* ``fig6_naturalness.png`` — like Fig. 6: % of answers per Likert level and condition,
+  bootstrap mean ± sd.
+
+A report built from a synthetic panel carries a "SYNTHETIC DATA" banner at the top.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+CONDITIONS = ("HO", "GT", "VFH")
+COLORS = {"HO": "#4c72b0", "GT": "#55a868", "VFH": "#c44e52"}
+FIGURES = ("fig4_weird.png", "fig5_mean_ranks.png", "fig6_naturalness.png")
+_PNG_META = {"Software": None}  # no version string: same inputs → same bytes
+
+
+def _save(fig, path: Path) -> None:
+    fig.savefig(path, dpi=110, bbox_inches="tight", metadata=_PNG_META)
+    plt.close(fig)
+
+
+def _ms(stats: dict, key: str, c: str, level: str | None = None):
+    """Bootstrap mean and sd (fall back to the full sample, sd 0, without bootstrap)."""
+    b = stats["rates"]["bootstrap"]
+    if b is None:
+        v = stats["rates"]["full_sample"][key][c]
+        v = v if level is None else v[level]
+        return v, 0.0
+    v = b[key][c] if level is None else b[key][c][level]
+    return v["mean"], v["sd"]
+
+
+def fig4(stats: dict, path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    x = range(len(CONDITIONS))
+    m = [_ms(stats, "weird_pct", c) for c in CONDITIONS]
+    ax.bar(x, [a for a, _ in m], yerr=[s for _, s in m], color=[COLORS[c] for c in CONDITIONS],
+           capsize=4, width=0.6, label="weird")
+    for i, c in enumerate(CONDITIONS):
+        if c == "HO":
+            continue
+        a, s = _ms(stats, "weird_robot_pct", c)
+        ax.bar(i, a, yerr=s, width=0.6, fill=False, hatch="///", edgecolor="black", capsize=4,
+               label="weird and robot identified" if c == "GT" else None)
+    ax.set_xticks(list(x), CONDITIONS)
+    ax.set_ylabel("% of trials")
+    ax.set_ylim(0, 100)
+    ax.set_title("Part 2: weird motion (bootstrap mean ± sd)")
+    ax.legend(loc="upper left", fontsize=8)
+    _save(fig, path)
+
+
+def fig5(stats: dict, path: Path) -> None:
+    mr = stats["mean_ranks"]["bootstrap"] or stats["mean_ranks"]["full_sample"]
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
+    titles = {"WM": "weirdness (WM)", "HLCA": "human-likeness (HLCA)", "NCA": "naturalness (NCA)"}
+    for ax, q in zip(axes, ("WM", "HLCA", "NCA")):
+        for i, c in enumerate(CONDITIONS):
+            e = mr[q][c]
+            centre = e["mean_rank"]["mean"] if isinstance(e["mean_rank"], dict) else e["mean_rank"]
+            half = e["halfwidth"]["mean"] if isinstance(e["halfwidth"], dict) else e["halfwidth"]
+            ax.errorbar(centre, i, xerr=half, fmt="o", color=COLORS[c], capsize=4)
+        ax.set_yticks(range(len(CONDITIONS)), CONDITIONS)
+        ax.invert_yaxis()
+        ax.set_xlabel("mean rank")
+        ax.set_title(titles[q])
+    fig.suptitle("Mean ranks with comparison intervals (Bonferroni, α = 0.05; bootstrap means)",
+                 fontsize=10, y=1.04)
+    _save(fig, path)
+
+
+def fig6(stats: dict, path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    width = 0.26
+    for j, c in enumerate(CONDITIONS):
+        m = [_ms(stats, "naturalness_level_pct", c, str(k)) for k in range(1, 6)]
+        xs = [k + (j - 1) * width for k in range(1, 6)]
+        ax.bar(xs, [a for a, _ in m], yerr=[s for _, s in m], width=width, color=COLORS[c],
+               capsize=2, label=f"{c} (mean {_ms(stats, 'naturalness_mean', c)[0]:.2f})")
+    ax.set_xticks(range(1, 6))
+    ax.set_xlabel("naturalness (1 = completely unnatural, 5 = completely natural)")
+    ax.set_ylabel("% of answers")
+    ax.set_title("Part 3: naturalness of the circled arrow (bootstrap mean ± sd)")
+    ax.legend(fontsize=8)
+    _save(fig, path)
+
+
+# --------------------------------------------------------------------------- HTML
+def _fmt(v, digits=3) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, str):
+        return html.escape(v)
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, int):
+        return str(v)
+    if v == 0 or not math.isfinite(v):
+        return f"{v}"
+    if abs(v) < 1e-3 or abs(v) >= 1e6:
+        return f"{v:.2e}"
+    return f"{v:.{digits}g}" if abs(v) < 1 else f"{v:.{digits + 1}g}"
+
+
+def _img(path: Path) -> str:
+    data = base64.b64encode(path.read_bytes()).decode("ascii")
+    return f'<img alt="{path.name}" src="data:image/png;base64,{data}">'
+
+
+def _rates_table(stats: dict) -> str:
+    paper = stats["paper"]
+    rows = []
+    labels = {"weird_pct": "weird (%)", "weird_robot_pct": "weird and robot identified (%)",
+              "judged_human_pct": "judged human (%)", "naturalness_mean": "mean naturalness (1-5)"}
+    for key, label in labels.items():
+        for c in CONDITIONS:
+            if c not in stats["rates"]["full_sample"][key]:
+                continue
+            full = stats["rates"]["full_sample"][key][c]
+            b = stats["rates"]["bootstrap"]
+            boot = f"{b[key][c]['mean']:.2f} ± {b[key][c]['sd']:.2f}" if b else "–"
+            rows.append(f"<tr><td>{label}</td><td>{c}</td><td>{full:.2f}</td><td>{boot}</td>"
+                        f"<td>{_fmt(paper[key].get(c))}</td></tr>")
+    return ("<table><tr><th>quantity</th><th>condition</th><th>full sample</th>"
+            "<th>bootstrap mean ± sd</th><th>paper</th></tr>" + "".join(rows) + "</table>")
+
+
+def _tests_table(stats: dict) -> str:
+    rows = []
+    for q, tq in stats["tests"].items():
+        paper = stats["paper"]["tests"].get(q, {})
+        for name, entry in tq.items():
+            if not isinstance(entry, dict) or "method" not in entry:
+                continue
+            if name == "posthoc":
+                for pair, full in entry["full_sample"]["pairs"].items():
+                    bs = entry.get("bootstrap", {}).get(pair)
+                    rows.append(_test_row(q, entry["method"] + f" — {pair}", full, bs,
+                                          paper.get(pair, "")))
+            else:
+                rows.append(_test_row(q, entry["method"], entry["full_sample"],
+                                      entry.get("bootstrap"), paper.get(name, "")))
+    return ("<table><tr><th>question</th><th>test (options)</th><th>statistic</th><th>df</th>"
+            "<th>p (full sample)</th><th>bootstrap p median</th><th>max</th><th>#&lt;0.05</th>"
+            "<th>#&lt;0.01</th><th>paper</th></tr>" + "".join(rows) + "</table>")
+
+
+def _test_row(q, method, full, bs, paper) -> str:
+    df = full.get("df")
+    df = ", ".join(map(str, df)) if isinstance(df, list) else _fmt(df)
+    b = bs or {}
+    return (f"<tr><td>{q}</td><td>{html.escape(method)}</td><td>{_fmt(full['statistic'])}</td>"
+            f"<td>{df}</td><td>{_fmt(full['pvalue'])}</td><td>{_fmt(b.get('median'))}</td>"
+            f"<td>{_fmt(b.get('max'))}</td><td>{_fmt(b.get('n_below_0.05'))}</td>"
+            f"<td>{_fmt(b.get('n_below_0.01'))}</td><td>{html.escape(paper)}</td></tr>")
+
+
+def render_html(stats: dict, figdir: Path) -> str:
+    d, p = stats["demographics"], stats["paper"]
+    s = stats["sample"]
+    pw = stats["power"]
+    banner = ('<div class="banner">SYNTHETIC DATA — these respondents were simulated by '
+              'survey.simulate; no number here is an empirical result.</div>'
+              if stats["synthetic"] else "")
+    excl = ", ".join(f"{n} {k}" for k, n in s["excluded"].items()) or "none"
+    gender = ", ".join(f"{v:.1f}% {k}" for k, v in d["gender_pct"].items() if v > 0)
+    demo = (
+        "<table><tr><th></th><th>this panel</th><th>paper (Table 1)</th></tr>"
+        f"<tr><td>Number of participants</td><td>{d['n']}</td><td>{p['n_participants']}</td></tr>"
+        f"<tr><td>Gender</td><td>{gender}</td><td>58% male and 42% female</td></tr>"
+        f"<tr><td>Age (mean ± sd)</td><td>{d['age']['mean']:.2f} ± {d['age']['sd']:.2f}</td>"
+        f"<td>{p['age']['mean']} ± {p['age']['sd']}</td></tr>"
+        "<tr><td>Experience with robotics (1-5, mean ± sd)</td>"
+        f"<td>{d['robotics_experience']['mean']:.2f} ± {d['robotics_experience']['sd']:.2f}</td>"
+        f"<td>{p['robotics_experience']['mean']} ± {p['robotics_experience']['sd']}</td></tr>"
+        "</table>")
+    power = (
+        f"<p>{html.escape(pw['method'])}; f = {pw['options']['effect_size_f']}, "
+        f"α = {pw['options']['alpha']}, power = {pw['options']['power']}, "
+        f"k = {pw['options']['k_groups']}.</p><table>"
+        f"<tr><td>ANOVA total (solver)</td><td>{pw['anova']['n_continuous']:.2f}</td></tr>"
+        f"<tr><td>ANOVA total, equal groups ({pw['anova']['n_per_group']} per group)</td>"
+        f"<td>{pw['anova']['n_total']} (achieved power {pw['anova']['achieved_power']:.4f})</td></tr>"
+        f"<tr><td>× ARE = {pw['are']:.4f} (the paper's arithmetic)</td>"
+        f"<td>{pw['paper_multiplied_by_are']} (paper: {p['a_priori_n']})</td></tr>"
+        f"<tr><td>÷ ARE (conventional correction)</td><td>{pw['conventional_divided_by_are']}</td></tr>"
+        "</table>")
+    bs = stats["bootstrap"]
+    figs = "".join(f"<figure>{_img(figdir / f)}<figcaption>{f}</figcaption></figure>"
+                   for f in FIGURES)
+    return f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>turingwalk survey statistics</title>
+<style>
+body {{ font-family: sans-serif; max-width: 1150px; margin: 1em auto; padding: 0 1em; }}
+.banner {{ background: #b00020; color: white; font-weight: bold; font-size: 1.4em;
+          padding: .6em; text-align: center; }}
+table {{ border-collapse: collapse; margin: .5em 0 1.5em; font-size: .9em; }}
+td, th {{ border: 1px solid #ccc; padding: .25em .5em; text-align: left; }}
+img {{ max-width: 100%; }}
+</style></head><body>
+{banner}
+<h1>Survey statistics</h1>
+<p>{s['n_analysed']} participants analysed of {s['n_in_export']} in the export
+(excluded: {html.escape(excl)}). Bootstrap: {bs['iterations']} iterations of
+{bs['participants_per_iteration']} participants drawn without replacement, seed {stats['seed']}.</p>
+<h2>Demographics</h2>{demo}
+<h2>A-priori power analysis</h2>{power}
+<h2>Rates the paper quotes</h2>{_rates_table(stats)}
+<h2>Tests</h2>{_tests_table(stats)}
+<h2>Figures</h2>{figs}
+</body></html>
+"""
+
+
+def write_report(stats: dict, out: Path) -> None:
+    """Write ``stats.json``, the figures and ``report.html`` into the folder ``out``."""
+    out = Path(out)
+    (out / "stats.json").write_text(json.dumps(stats, indent=2, sort_keys=False) + "\n",
+                                    encoding="utf-8")
+    fig4(stats, out / FIGURES[0])
+    fig5(stats, out / FIGURES[1])
+    fig6(stats, out / FIGURES[2])
+    (out / "report.html").write_text(render_html(stats, out), encoding="utf-8")

@@ -1,0 +1,451 @@
+"""The survey export format, version 1: validation and loading.
+
+An export is two CSV files plus the researcher-only video key:
+
+``participants.csv``
+    ``participant_id`` (unique, non-empty), ``gender`` (female | male | other |
+    prefer_not_to_say), ``age`` (integer 16–100), ``robotics_experience`` (integer 1–5),
+    ``completed`` (true | false).
+``responses.csv``
+    One row per participant × part × video: ``participant_id``, ``part`` (2 | 3), ``position``
+    (1–21, order shown), ``video_id``, ``condition`` (HO | GT | VFH); part 2: ``weird`` (0 | 1),
+    ``weird_agent`` (arrow index pointed at, when weird = 1), ``weird_agent_is_robot`` (0 | 1,
+    when weird = 1 in GT/VFH); part 3: ``judged_human`` (0 | 1), ``naturalness`` (1–5).
+    Cells that do not apply are empty.
+``key.csv`` (from the renderer)
+    ``video_id,condition,experiment,set,target_agent`` with set ∈ part2 | part3 | training.
+
+:func:`validate_export` returns one :class:`Problem` per problem (file, row, column, message);
+``row`` is the 1-based line number in the file (the header is line 1).  :func:`load_export`
+validates, then either refuses (:class:`ExportError`) or, when asked, drops the participants
+that caused problems and records why; incomplete participants are dropped by default and
+counted.  An optional ``metadata.json`` beside ``participants.csv`` (written by the synthetic
+panel generator) is read into :attr:`Export.metadata`; ``{"synthetic": true}`` marks a
+synthetic panel.
+"""
+from __future__ import annotations
+
+import csv
+import json
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pipeline.errors import InputError
+from pipeline.paths import ROBOT_ID
+
+FORMAT_VERSION = 1
+CONDITIONS = ("HO", "GT", "VFH")
+ROBOT_CONDITIONS = ("GT", "VFH")
+GENDERS = ("female", "male", "other", "prefer_not_to_say")
+AGE_RANGE = (16, 100)
+EXPERIENCE_RANGE = (1, 5)
+NATURALNESS_RANGE = (1, 5)
+PARTS = {2: "part2", 3: "part3"}
+#: Videos per survey part (paper: 7 per condition × 3 conditions).
+VIDEOS_PER_PART = 21
+
+PARTICIPANT_COLUMNS = ("participant_id", "gender", "age", "robotics_experience", "completed")
+RESPONSE_COLUMNS = ("participant_id", "part", "position", "video_id", "condition", "weird",
+                    "weird_agent", "weird_agent_is_robot", "judged_human", "naturalness")
+KEY_COLUMNS = ("video_id", "condition", "experiment", "set", "target_agent")
+KEY_SETS = ("part2", "part3", "training")
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One validation problem.  ``participant_id`` is set when a participant is to blame."""
+
+    file: str
+    row: int | None
+    column: str | None
+    message: str
+    participant_id: str | None = None
+
+    def __str__(self) -> str:
+        where = self.file
+        if self.row is not None:
+            where += f":line {self.row}"
+        if self.column is not None:
+            where += f" (field {self.column!r})"
+        return f"{where}: {self.message}"
+
+
+class ExportError(InputError):
+    """The export is invalid; ``problems`` lists every problem found."""
+
+    def __init__(self, problems: list[Problem], hint: str = ""):
+        self.problems = list(problems)
+        first = self.problems[0]
+        more = f" (+{len(self.problems) - 1} more problems)" if len(self.problems) > 1 else ""
+        super().__init__(first.message + more + hint, path=first.file, line=first.row,
+                         field=first.column)
+
+
+@dataclass
+class Export:
+    """A loaded, valid export.
+
+    Attributes
+    ----------
+    participants : pandas.DataFrame
+        Kept participants, typed (age, robotics_experience int; completed bool).
+    responses : pandas.DataFrame
+        Their responses; numeric answers as float with NaN for cells that do not apply.
+    key : pandas.DataFrame
+    excluded : dict
+        ``reason -> sorted list of participant ids`` for every dropped participant.
+    problems : list of Problem
+        Problems found (empty unless exclusion was requested).
+    metadata : dict
+        ``metadata.json`` beside participants.csv, or ``{}``.
+    """
+
+    participants: pd.DataFrame
+    responses: pd.DataFrame
+    key: pd.DataFrame
+    excluded: dict = field(default_factory=dict)
+    problems: list = field(default_factory=list)
+    metadata: dict = field(default_factory=dict)
+    n_total: int = 0
+
+    @property
+    def synthetic(self) -> bool:
+        return bool(self.metadata.get("synthetic", False))
+
+
+# --------------------------------------------------------------------------- reading
+def _read_rows(path: Path, required: tuple[str, ...], problems: list[Problem]):
+    """Read a CSV as strings; yield ``(line_number, row_dict)``.  Missing columns → problems."""
+    name = path.name
+    try:
+        fh = open(path, newline="", encoding="utf-8")
+    except OSError as err:
+        problems.append(Problem(str(path), None, None, f"cannot read file: {err.strerror}"))
+        return None, []
+    with fh:
+        reader = csv.reader(fh)
+        try:
+            header = next(reader)
+        except StopIteration:
+            problems.append(Problem(name, 1, None, "file is empty (no header)"))
+            return None, []
+        header = [h.strip() for h in header]
+        missing = [c for c in required if c not in header]
+        for c in missing:
+            problems.append(Problem(name, 1, c, f"missing column {c!r}"))
+        if missing:
+            return header, []
+        idx = {c: header.index(c) for c in required}
+        rows = []
+        for rec in reader:
+            line = reader.line_num
+            if not rec or all(not c.strip() for c in rec):
+                continue
+            if len(rec) != len(header):
+                problems.append(Problem(name, line, None,
+                                        f"has {len(rec)} cells, header has {len(header)}"))
+                continue
+            rows.append((line, {c: rec[i].strip() for c, i in idx.items()}))
+        return header, rows
+
+
+def _int(value: str) -> int | None:
+    try:
+        f = float(value)
+    except ValueError:
+        return None
+    if not np.isfinite(f) or f != int(f) or value.strip().lower() in ("nan", "inf"):
+        return None
+    return int(f)
+
+
+class _Checker:
+    def __init__(self, file: str, problems: list[Problem]):
+        self.file, self.problems = file, problems
+
+    def add(self, line, column, message, pid=None):
+        self.problems.append(Problem(self.file, line, column, message, pid))
+
+    def int_in(self, line, row, column, lo, hi, pid=None, allowed=None):
+        """Check an integer cell in [lo, hi] (or in ``allowed``); return it or None."""
+        raw = row[column]
+        v = _int(raw)
+        ok = v is not None and (v in allowed if allowed is not None else lo <= v <= hi)
+        if not ok:
+            rng = "|".join(map(str, allowed)) if allowed is not None else f"an integer {lo}-{hi}"
+            shown = repr(raw) if raw else "empty"
+            self.add(line, column, f"{shown} is not {rng}", pid)
+            return None
+        return v
+
+    def empty(self, line, row, column, why, pid=None):
+        if row[column] != "":
+            self.add(line, column, f"must be empty {why} (got {row[column]!r})", pid)
+
+
+# --------------------------------------------------------------------------- validation
+def _validate_key(key_path: Path, problems: list[Problem]):
+    _, rows = _read_rows(key_path, KEY_COLUMNS, problems)
+    chk = _Checker(key_path.name, problems)
+    key: dict[str, dict] = {}
+    for line, r in rows:
+        vid = r["video_id"]
+        if not vid:
+            chk.add(line, "video_id", "empty video_id")
+            continue
+        if vid in key:
+            chk.add(line, "video_id", f"duplicate video_id {vid!r} (first on line {key[vid]['line']})")
+            continue
+        if r["set"] not in KEY_SETS:
+            chk.add(line, "set", f"{r['set']!r} is not one of {'|'.join(KEY_SETS)}")
+            continue
+        if r["set"] != "training" and r["condition"] not in CONDITIONS:
+            chk.add(line, "condition", f"{r['condition']!r} is not one of {'|'.join(CONDITIONS)}")
+            continue
+        key[vid] = {"line": line, **r}
+    return key, rows
+
+
+def _load_arrows(key_path: Path) -> dict[str, dict[int, int]] | None:
+    """``video_id -> {arrow: agent_id}`` from ``arrows.csv`` beside the key, if present."""
+    path = key_path.with_name("arrows.csv")
+    if not path.exists():
+        return None
+    out: dict[str, dict[int, int]] = defaultdict(dict)
+    try:
+        df = pd.read_csv(path, dtype=str)
+        for vid, arrow, agent in zip(df["video_id"], df["arrow"], df["agent_id"]):
+            a, g = _int(str(arrow)), _int(str(agent))
+            if a is not None and g is not None:
+                out[str(vid)][a] = g
+    except (KeyError, ValueError, pd.errors.ParserError):
+        return None  # a malformed arrows file only disables the optional cross-check
+    return dict(out)
+
+
+def _validate(participants_csv, responses_csv, key_csv):
+    p_path, r_path, k_path = Path(participants_csv), Path(responses_csv), Path(key_csv)
+    problems: list[Problem] = []
+    key, _ = _validate_key(k_path, problems)
+    arrows = _load_arrows(k_path)
+    robot_id = ROBOT_ID
+
+    # participants
+    _, prow = _read_rows(p_path, PARTICIPANT_COLUMNS, problems)
+    pc = _Checker(p_path.name, problems)
+    participants: dict[str, dict] = {}
+    for line, r in prow:
+        pid = r["participant_id"]
+        if not pid:
+            pc.add(line, "participant_id", "empty participant_id")
+            continue
+        if pid in participants:
+            pc.add(line, "participant_id",
+                   f"duplicate participant_id {pid!r} (first on line {participants[pid]['line']})", pid)
+            continue
+        rec = {"line": line, "participant_id": pid}
+        if r["gender"] not in GENDERS:
+            pc.add(line, "gender", f"{r['gender']!r} is not one of {'|'.join(GENDERS)}", pid)
+        rec["gender"] = r["gender"]
+        rec["age"] = pc.int_in(line, r, "age", *AGE_RANGE, pid=pid)
+        rec["robotics_experience"] = pc.int_in(line, r, "robotics_experience", *EXPERIENCE_RANGE, pid=pid)
+        c = r["completed"].lower()
+        if c not in ("true", "false"):
+            pc.add(line, "completed", f"{r['completed']!r} is not true|false", pid)
+        rec["completed"] = c == "true"
+        participants[pid] = rec
+
+    # responses
+    n_before = len(problems)
+    _, rrow = _read_rows(r_path, RESPONSE_COLUMNS, problems)
+    responses_readable = not any(p.file in (r_path.name, str(r_path)) and p.row in (None, 1)
+                                 for p in problems[n_before:])
+    unplaced: set[str] = set()  # participants with a row whose part could not be read
+    rc = _Checker(r_path.name, problems)
+    seen_video: dict[tuple, int] = {}
+    seen_pos: dict[tuple, int] = {}
+    trials: dict[tuple, set] = defaultdict(set)
+    records = []
+    for line, r in rrow:
+        pid = r["participant_id"]
+        if pid not in participants:
+            rc.add(line, "participant_id", f"unknown participant_id {pid!r} (not in {p_path.name})",
+                   pid or None)
+            continue
+        bad_before = len(problems)
+        part = rc.int_in(line, r, "part", None, None, pid=pid, allowed=tuple(PARTS))
+        pos = rc.int_in(line, r, "position", 1, VIDEOS_PER_PART, pid=pid)
+        vid = r["video_id"]
+        kv = key.get(vid)
+        if kv is None:
+            rc.add(line, "video_id", f"unknown video_id {vid!r} (not in {k_path.name})", pid)
+        elif part is not None and kv["set"] != PARTS[part]:
+            rc.add(line, "video_id", f"video {vid!r} belongs to set {kv['set']!r}, not part {part}", pid)
+        cond = r["condition"]
+        if cond not in CONDITIONS:
+            rc.add(line, "condition", f"{cond!r} is not one of {'|'.join(CONDITIONS)}", pid)
+        elif kv is not None and kv["condition"] != cond:
+            rc.add(line, "condition",
+                   f"condition {cond!r} disagrees with the video key ({vid!r} is {kv['condition']!r})", pid)
+        rec = {"line": line, "participant_id": pid, "part": part, "position": pos,
+               "video_id": vid, "condition": cond, "weird": np.nan, "weird_agent": np.nan,
+               "weird_agent_is_robot": np.nan, "judged_human": np.nan, "naturalness": np.nan}
+        if part == 2:
+            for col in ("judged_human", "naturalness"):
+                rc.empty(line, r, col, "in part 2", pid)
+            w = rc.int_in(line, r, "weird", None, None, pid=pid, allowed=(0, 1))
+            rec["weird"] = np.nan if w is None else w
+            if w == 1:
+                a = _int(r["weird_agent"]) if r["weird_agent"] else None
+                if a is None or a < 0:
+                    rc.add(line, "weird_agent",
+                           f"{r['weird_agent']!r} is not an arrow index (needed when weird = 1)"
+                           if r["weird_agent"] else "empty, but weird = 1 needs the arrow pointed at", pid)
+                elif arrows is not None and vid in arrows and a not in arrows[vid]:
+                    rc.add(line, "weird_agent", f"video {vid!r} has no arrow {a}", pid)
+                rec["weird_agent"] = np.nan if a is None else a
+                if cond in ROBOT_CONDITIONS:
+                    isr = rc.int_in(line, r, "weird_agent_is_robot", None, None, pid=pid,
+                                    allowed=(0, 1))
+                    if (isr is not None and a is not None and arrows is not None
+                            and vid in arrows and a in arrows[vid]
+                            and isr != int(arrows[vid][a] == robot_id)):
+                        rc.add(line, "weird_agent_is_robot",
+                               f"{isr} disagrees with arrows.csv (arrow {a} of {vid!r} is "
+                               f"agent {arrows[vid][a]})", pid)
+                    rec["weird_agent_is_robot"] = np.nan if isr is None else isr
+                else:
+                    rc.empty(line, r, "weird_agent_is_robot", "in HO (no robot)", pid)
+            elif w == 0:
+                rc.empty(line, r, "weird_agent", "when weird = 0", pid)
+                rc.empty(line, r, "weird_agent_is_robot", "when weird = 0", pid)
+        elif part == 3:
+            for col in ("weird", "weird_agent", "weird_agent_is_robot"):
+                rc.empty(line, r, col, "in part 3", pid)
+            j = rc.int_in(line, r, "judged_human", None, None, pid=pid, allowed=(0, 1))
+            n = rc.int_in(line, r, "naturalness", *NATURALNESS_RANGE, pid=pid)
+            rec["judged_human"] = np.nan if j is None else j
+            rec["naturalness"] = np.nan if n is None else n
+        if part is None:
+            unplaced.add(pid)
+        else:
+            kvid = (pid, part, vid)
+            if kvid in seen_video:
+                rc.add(line, "video_id",
+                       f"duplicate: participant {pid!r} already answered {vid!r} in part {part} "
+                       f"(line {seen_video[kvid]})", pid)
+                pos = None  # one message per duplicate row
+            else:
+                seen_video[kvid] = line
+                # counted even when the id is bad, so a bad id is not also reported as missing
+                trials[(pid, part)].add(vid)
+            if pos is not None:
+                kpos = (pid, part, pos)
+                if kpos in seen_pos:
+                    rc.add(line, "position",
+                           f"duplicate: participant {pid!r} has two part-{part} videos at position "
+                           f"{pos} (line {seen_pos[kpos]})", pid)
+                else:
+                    seen_pos[kpos] = line
+        if len(problems) == bad_before:
+            records.append(rec)
+
+    # missing trials of participants who say they completed the survey
+    part_videos = {p: sorted(v for v, kv in key.items() if kv["set"] == s) for p, s in PARTS.items()}
+    for pid, prec in participants.items():
+        # already reported: an unreadable responses file or a row without a readable part
+        if not prec["completed"] or not responses_readable or pid in unplaced:
+            continue
+        for part, vids in part_videos.items():
+            have = trials.get((pid, part), set())
+            missing = [v for v in vids if v not in have]
+            if len(have) < len(vids):
+                shown = ", ".join(missing[:5]) + (" ..." if len(missing) > 5 else "")
+                pc.add(prec["line"], "completed",
+                       f"participant {pid!r} is marked completed but has {len(have)} "
+                       f"of {len(vids)} part-{part} trials in {r_path.name} (missing {shown})", pid)
+    return problems, participants, records, key
+
+
+def validate_export(participants_csv, responses_csv, key_csv) -> list[Problem]:
+    """Validate a survey export (format v1) against the video key.
+
+    Parameters
+    ----------
+    participants_csv, responses_csv, key_csv : path-like
+
+    Returns
+    -------
+    list of Problem
+        Empty when the export is valid.  One problem per bad cell / duplicate / missing
+        trial set / unknown id, each with file, row (line number), column and message.
+    """
+    return _validate(participants_csv, responses_csv, key_csv)[0]
+
+
+def load_export(participants_csv, responses_csv, key_csv, *, exclude_invalid: bool = False,
+                include_incomplete: bool = False) -> Export:
+    """Validate and load an export.
+
+    Parameters
+    ----------
+    exclude_invalid : bool
+        If False (default) any problem raises :class:`ExportError`.  If True, participants to
+        blame for a problem are dropped (reason ``"invalid"``); problems no participant can be
+        blamed for (a missing column, a bad key row) still raise.
+    include_incomplete : bool
+        Keep participants with ``completed = false`` (default: drop them, reason
+        ``"incomplete"``).
+
+    Raises
+    ------
+    ExportError
+    """
+    problems, participants, records, key = _validate(participants_csv, responses_csv, key_csv)
+    if problems:
+        unattributable = [p for p in problems if p.participant_id is None]
+        if not exclude_invalid:
+            raise ExportError(problems, "; rerun excluding invalid participants to drop them")
+        if unattributable:
+            raise ExportError(unattributable, " (cannot be fixed by excluding participants)")
+    bad = {p.participant_id for p in problems}
+    excluded: dict[str, list[str]] = {}
+    inv = sorted(bad)
+    if inv:
+        excluded["invalid"] = inv
+    incomplete = sorted(pid for pid, r in participants.items()
+                        if not r["completed"] and pid not in bad)
+    if incomplete and not include_incomplete:
+        excluded["incomplete"] = incomplete
+    drop = set(inv) | (set(incomplete) if not include_incomplete else set())
+
+    pdf = pd.DataFrame([{k: v for k, v in r.items() if k != "line"}
+                        for pid, r in participants.items() if pid not in drop],
+                       columns=list(PARTICIPANT_COLUMNS))
+    if len(pdf):
+        pdf["age"] = pdf["age"].astype(int)
+        pdf["robotics_experience"] = pdf["robotics_experience"].astype(int)
+        pdf["completed"] = pdf["completed"].astype(bool)
+    rdf = pd.DataFrame([{k: v for k, v in r.items() if k != "line"}
+                        for r in records if r["participant_id"] not in drop],
+                       columns=list(RESPONSE_COLUMNS))
+    for col in ("weird", "weird_agent", "weird_agent_is_robot", "judged_human", "naturalness"):
+        rdf[col] = rdf[col].astype(float)
+    if len(rdf):
+        rdf["part"] = rdf["part"].astype(int)
+        rdf["position"] = rdf["position"].astype(int)
+    kdf = pd.DataFrame([{c: v[c] for c in KEY_COLUMNS} for v in key.values()],
+                       columns=list(KEY_COLUMNS))
+    meta_path = Path(participants_csv).with_name("metadata.json")
+    metadata = {}
+    if meta_path.exists():
+        try:
+            metadata = json.loads(meta_path.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as err:
+            raise InputError(f"invalid JSON: {err.msg}", path=meta_path, line=err.lineno) from err
+    return Export(participants=pdf, responses=rdf, key=kdf, excluded=excluded,
+                  problems=problems, metadata=metadata, n_total=len(participants))

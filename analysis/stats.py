@@ -1,0 +1,473 @@
+"""Rank tests and variance tests used by the survey analysis, with R-matching conventions.
+
+A small scipy.stats-like API: every function takes plain sequences / numpy arrays, returns a
+frozen result object with ``.statistic`` and ``.pvalue`` plus the options that produced it
+(``.method`` names the test and its options in words, ready to be written into a report).
+No I/O here.
+
+Conventions (see ``/work/shared/docs/references.md`` §4):
+
+* :func:`kruskal_wallis` — tie-corrected H with the chi-squared approximation, as R's
+  ``kruskal.test`` and ``scipy.stats.kruskal``.
+* :func:`dunn` — Dunn's (1964) z test on the Kruskal–Wallis mean ranks, tie-corrected,
+  two-sided ``p = P(|Z| >= |z|)`` (dunn.test's ``altp=TRUE``), adjusted for the number of
+  pairs (Bonferroni by default), as ``scikit_posthocs.posthoc_dunn(p_adjust='bonferroni')``.
+* :func:`mann_whitney` — U of the first sample (R's ``W``); ``method`` must be named; ``exact``
+  refuses tied data instead of silently ignoring ties (scipy's behaviour).
+* :func:`levene` — one-way ANOVA on absolute deviations from the group ``center``; ``"mean"`` is
+  Levene's original test (SPSS, MATLAB ``vartestn 'LeveneAbsolute'``), ``"median"`` is
+  Brown–Forsythe (R ``car::leveneTest`` default, scipy default).
+* :func:`comparison_intervals` — the intervals MATLAB's ``multcompare`` draws after
+  ``kruskalwallis`` (Hochberg & Tamhane 1987): two intervals that do not overlap differ
+  significantly.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from itertools import combinations
+from typing import Mapping, Sequence
+
+import numpy as np
+from scipy import stats as _st
+
+__all__ = [
+    "KruskalWallisResult", "kruskal_wallis",
+    "PairwiseResult", "PairResult", "dunn", "pairwise_mann_whitney",
+    "MannWhitneyResult", "mann_whitney",
+    "WilcoxonResult", "wilcoxon_signed_rank",
+    "LeveneResult", "levene",
+    "ComparisonIntervals", "comparison_intervals",
+    "adjust_pvalues", "tie_correction_sum",
+]
+
+ADJUST_METHODS = ("bonferroni", "holm", "none")
+
+
+# --------------------------------------------------------------------------- helpers
+def _as_groups(groups: Sequence[Sequence[float]]) -> list[np.ndarray]:
+    out = [np.asarray(g, dtype=float).ravel() for g in groups]
+    if len(out) < 2:
+        raise ValueError("need at least two groups")
+    for i, g in enumerate(out):
+        if g.size == 0:
+            raise ValueError(f"group {i} is empty")
+        if not np.all(np.isfinite(g)):
+            raise ValueError(f"group {i} has non-finite values")
+    return out
+
+
+def tie_correction_sum(ranked_values: np.ndarray) -> float:
+    """Sum over tie groups of ``t**3 - t`` (t = size of each group of equal values)."""
+    _, counts = np.unique(ranked_values, return_counts=True)
+    counts = counts.astype(float)
+    return float(np.sum(counts ** 3 - counts))
+
+
+def adjust_pvalues(p: Sequence[float], method: str = "bonferroni") -> np.ndarray:
+    """Adjust p-values for multiple comparisons (as R's ``p.adjust``).
+
+    Parameters
+    ----------
+    p : sequence of float
+        Unadjusted p-values.
+    method : {"bonferroni", "holm", "none"}
+    """
+    p = np.asarray(p, dtype=float)
+    m = p.size
+    if method == "none":
+        return p.copy()
+    if method == "bonferroni":
+        return np.minimum(1.0, p * m)
+    if method == "holm":
+        order = np.argsort(p)
+        adj = np.maximum.accumulate((m - np.arange(m)) * p[order])
+        out = np.empty_like(p)
+        out[order] = np.minimum(1.0, adj)
+        return out
+    raise ValueError(f"adjust must be one of {ADJUST_METHODS}, not {method!r}")
+
+
+# --------------------------------------------------------------------------- Kruskal–Wallis
+@dataclass(frozen=True)
+class KruskalWallisResult:
+    """Kruskal–Wallis rank sum test.
+
+    Attributes
+    ----------
+    statistic : float
+        Tie-corrected H (R's "Kruskal-Wallis chi-squared").
+    pvalue : float
+        Upper tail of chi-squared with ``df`` degrees of freedom.
+    df : int
+        Number of groups minus one.
+    mean_ranks, n : numpy.ndarray
+        Mean rank and size of each group (ranks over the pooled sample, ties averaged).
+    n_total : int
+    tie_sum : float
+        Sum of ``t**3 - t`` over tie groups (used by Dunn's test and comparison intervals).
+    tie_correction : float
+        ``1 - tie_sum / (N**3 - N)``; H = H_uncorrected / tie_correction.
+    """
+
+    statistic: float
+    pvalue: float
+    df: int
+    mean_ranks: np.ndarray
+    n: np.ndarray
+    n_total: int
+    tie_sum: float
+    tie_correction: float
+    method: str = "Kruskal-Wallis rank sum test (tie-corrected H, chi-squared approximation)"
+
+
+def kruskal_wallis(*groups: Sequence[float]) -> KruskalWallisResult:
+    """Kruskal–Wallis H test across two or more independent groups.
+
+    Parameters
+    ----------
+    *groups : array_like
+        One 1-D sample per group.
+
+    Returns
+    -------
+    KruskalWallisResult
+
+    Notes
+    -----
+    Matches R's ``kruskal.test(list(...))`` (tie-corrected, chi-squared p-value).  When all
+    values are equal H is undefined; the result then has ``statistic = nan`` and ``pvalue = nan``.
+    """
+    gs = _as_groups(groups)
+    n = np.array([g.size for g in gs])
+    pooled = np.concatenate(gs)
+    N = pooled.size
+    ranks = _st.rankdata(pooled)
+    bounds = np.cumsum(n)[:-1]
+    rank_sums = np.array([r.sum() for r in np.split(ranks, bounds)])
+    mean_ranks = rank_sums / n
+    tie_sum = tie_correction_sum(pooled)
+    corr = 1.0 - tie_sum / (N ** 3 - N) if N > 1 else 0.0
+    df = len(gs) - 1
+    if corr <= 0:
+        h, p = float("nan"), float("nan")
+    else:
+        h_raw = 12.0 / (N * (N + 1)) * np.sum(rank_sums ** 2 / n) - 3.0 * (N + 1)
+        h = float(h_raw / corr)
+        p = float(_st.chi2.sf(h, df))
+    return KruskalWallisResult(statistic=h, pvalue=p, df=df, mean_ranks=mean_ranks, n=n,
+                               n_total=int(N), tie_sum=tie_sum, tie_correction=float(corr))
+
+
+# --------------------------------------------------------------------------- pairwise
+@dataclass(frozen=True)
+class PairResult:
+    """One pairwise comparison: ``statistic``, adjusted ``pvalue`` and the unadjusted one."""
+
+    a: str
+    b: str
+    statistic: float
+    pvalue: float
+    pvalue_unadjusted: float
+
+
+@dataclass(frozen=True)
+class PairwiseResult:
+    """All pairwise comparisons among labelled groups, p-values adjusted together.
+
+    ``statistic`` / ``pvalue`` are arrays in the order of ``pairs``; index with a pair of labels
+    (``res["HO", "VFH"]``, either order) to get one :class:`PairResult`.
+    """
+
+    pairs: tuple[tuple[str, str], ...]
+    statistic: np.ndarray
+    pvalue: np.ndarray
+    pvalue_unadjusted: np.ndarray
+    adjust: str
+    method: str
+    options: dict = field(default_factory=dict)
+
+    def __getitem__(self, pair: tuple[str, str]) -> PairResult:
+        a, b = pair
+        for i, (x, y) in enumerate(self.pairs):
+            if (x, y) == (a, b) or (y, x) == (a, b):
+                sign = 1.0 if (x, y) == (a, b) else -1.0
+                return PairResult(a, b, float(sign * self.statistic[i]), float(self.pvalue[i]),
+                                  float(self.pvalue_unadjusted[i]))
+        raise KeyError(pair)
+
+    def as_dict(self) -> dict:
+        """``{"A-B": {"statistic", "pvalue", "pvalue_unadjusted"}}`` for JSON output."""
+        return {f"{a}-{b}": {"statistic": float(s), "pvalue": float(p),
+                             "pvalue_unadjusted": float(u)}
+                for (a, b), s, p, u in zip(self.pairs, self.statistic, self.pvalue,
+                                           self.pvalue_unadjusted)}
+
+
+def _labelled(groups: Mapping[str, Sequence[float]]) -> tuple[list[str], list[np.ndarray]]:
+    if not isinstance(groups, Mapping):
+        raise TypeError("groups must be a mapping label -> sample")
+    labels = [str(k) for k in groups]
+    return labels, _as_groups(list(groups.values()))
+
+
+def dunn(groups: Mapping[str, Sequence[float]], adjust: str = "bonferroni") -> PairwiseResult:
+    """Dunn's (1964) post-hoc test after Kruskal–Wallis, tie-corrected.
+
+    Parameters
+    ----------
+    groups : mapping of str to array_like
+        Labelled samples; pairs are formed in the mapping's order.
+    adjust : {"bonferroni", "holm", "none"}
+        Multiple-comparison adjustment over the ``k(k-1)/2`` pairs.
+
+    Returns
+    -------
+    PairwiseResult
+        ``statistic`` is ``z = (R̄_a - R̄_b) / sqrt(σ² (1/n_a + 1/n_b))`` with
+        ``σ² = N(N+1)/12 - Σ(t³-t) / (12(N-1))``; ``pvalue`` is two-sided ``2 P(Z >= |z|)``,
+        adjusted.
+    """
+    labels, gs = _labelled(groups)
+    kw = kruskal_wallis(*gs)
+    N = kw.n_total
+    sigma2 = N * (N + 1) / 12.0 - kw.tie_sum / (12.0 * (N - 1))
+    pairs, z = [], []
+    for i, j in combinations(range(len(gs)), 2):
+        se = np.sqrt(sigma2 * (1.0 / kw.n[i] + 1.0 / kw.n[j]))
+        z.append((kw.mean_ranks[i] - kw.mean_ranks[j]) / se if se > 0 else np.nan)
+        pairs.append((labels[i], labels[j]))
+    z = np.asarray(z, dtype=float)
+    p_raw = 2.0 * _st.norm.sf(np.abs(z))
+    return PairwiseResult(pairs=tuple(pairs), statistic=z, pvalue=adjust_pvalues(p_raw, adjust),
+                          pvalue_unadjusted=p_raw, adjust=adjust,
+                          method=f"Dunn's test (tie-corrected z, two-sided), {adjust} adjustment",
+                          options={"adjust": adjust, "two_sided": True, "tie_corrected": True})
+
+
+def pairwise_mann_whitney(groups: Mapping[str, Sequence[float]], adjust: str = "bonferroni", *,
+                          method: str = "asymptotic", continuity: bool = True) -> PairwiseResult:
+    """Pairwise two-sided Mann–Whitney U tests with adjusted p-values (alternative to Dunn).
+
+    ``statistic`` is U of the first group of each pair.
+    """
+    labels, gs = _labelled(groups)
+    pairs, u, p = [], [], []
+    for i, j in combinations(range(len(gs)), 2):
+        r = mann_whitney(gs[i], gs[j], alternative="two-sided", method=method,
+                         continuity=continuity)
+        pairs.append((labels[i], labels[j]))
+        u.append(r.statistic)
+        p.append(r.pvalue)
+    p = np.asarray(p, dtype=float)
+    return PairwiseResult(pairs=tuple(pairs), statistic=np.asarray(u, dtype=float),
+                          pvalue=adjust_pvalues(p, adjust), pvalue_unadjusted=p, adjust=adjust,
+                          method=(f"pairwise Mann-Whitney U ({method}"
+                                  f"{', continuity correction' if continuity and method != 'exact' else ''}"
+                                  f", two-sided), {adjust} adjustment"),
+                          options={"adjust": adjust, "method": method, "continuity": continuity})
+
+
+# --------------------------------------------------------------------------- Mann–Whitney
+@dataclass(frozen=True)
+class MannWhitneyResult:
+    """Mann–Whitney U / Wilcoxon rank-sum test.
+
+    ``statistic`` is U of the first sample (= R's ``W``); ``ties`` tells whether the pooled
+    sample had ties.
+    """
+
+    statistic: float
+    pvalue: float
+    alternative: str
+    method: str
+    continuity: bool
+    n1: int
+    n2: int
+    ties: bool
+
+    @property
+    def description(self) -> str:
+        cc = ", continuity correction" if self.continuity and self.method == "asymptotic" else ""
+        return f"Mann-Whitney U test ({self.method}{cc}, {self.alternative})"
+
+
+def mann_whitney(a: Sequence[float], b: Sequence[float], *, alternative: str = "two-sided",
+                 method: str, continuity: bool = True) -> MannWhitneyResult:
+    """Two-sample Mann–Whitney U test.
+
+    Parameters
+    ----------
+    a, b : array_like
+        Independent samples.
+    alternative : {"two-sided", "less", "greater"}
+        ``"greater"``: ``a`` tends to be larger than ``b``.
+    method : {"asymptotic", "exact", "auto"}
+        Must be given (scipy's and R's defaults differ).  ``"exact"`` raises on ties (the exact
+        null distribution assumes none).  ``"auto"`` is R's rule: exact when both samples have
+        fewer than 50 values and there are no ties, else asymptotic.
+    continuity : bool
+        Continuity correction for the normal approximation (R's ``correct=TRUE``); ignored by
+        the exact method.
+
+    Returns
+    -------
+    MannWhitneyResult
+    """
+    a_, b_ = _as_groups([a, b])
+    if alternative not in ("two-sided", "less", "greater"):
+        raise ValueError(f"alternative must be two-sided, less or greater, not {alternative!r}")
+    pooled = np.concatenate([a_, b_])
+    ties = bool(np.unique(pooled).size < pooled.size)
+    if method == "auto":
+        method = "exact" if (a_.size < 50 and b_.size < 50 and not ties) else "asymptotic"
+    if method == "exact" and ties:
+        raise ValueError("exact Mann-Whitney p-values assume no ties; use method='asymptotic'")
+    if method not in ("exact", "asymptotic"):
+        raise ValueError(f"method must be exact, asymptotic or auto, not {method!r}")
+    r = _st.mannwhitneyu(a_, b_, use_continuity=continuity, alternative=alternative,
+                         method=method)
+    return MannWhitneyResult(statistic=float(r.statistic), pvalue=float(r.pvalue),
+                             alternative=alternative, method=method,
+                             continuity=bool(continuity), n1=int(a_.size), n2=int(b_.size),
+                             ties=ties)
+
+
+@dataclass(frozen=True)
+class WilcoxonResult:
+    """Wilcoxon signed-rank test; ``statistic`` is R's ``V`` (sum of positive ranks)."""
+
+    statistic: float
+    pvalue: float
+    alternative: str
+    method: str
+    n: int
+
+
+def wilcoxon_signed_rank(x: Sequence[float], y: Sequence[float] | None = None, *,
+                         alternative: str = "two-sided", method: str) -> WilcoxonResult:
+    """Paired Wilcoxon signed-rank test of ``x - y`` (R's ``wilcox.test(x, y, paired=TRUE)``).
+
+    Parameters
+    ----------
+    method : {"exact", "asymptotic"}
+        ``"exact"`` refuses ties and zero differences.
+    """
+    d = np.asarray(x, float) - (0.0 if y is None else np.asarray(y, float))
+    if method == "exact" and (np.any(d == 0) or np.unique(np.abs(d)).size < d.size):
+        raise ValueError("exact signed-rank p-values assume no ties and no zero differences")
+    r = _st.wilcoxon(d, alternative=alternative, method="exact" if method == "exact" else "approx",
+                     correction=(method != "exact"))
+    # scipy reports min(V+, V-) for two-sided tests; R reports V+ always.
+    ranks = _st.rankdata(np.abs(d[d != 0]))
+    v_plus = float(ranks[d[d != 0] > 0].sum())
+    return WilcoxonResult(statistic=v_plus, pvalue=float(r.pvalue), alternative=alternative,
+                          method=method, n=int(d.size))
+
+
+# --------------------------------------------------------------------------- Levene
+@dataclass(frozen=True)
+class LeveneResult:
+    """Levene-type test of equal variances.  ``df = (k - 1, N - k)``."""
+
+    statistic: float
+    pvalue: float
+    df: tuple[int, int]
+    center: str
+
+    @property
+    def method(self) -> str:
+        if self.center == "mean":
+            return "Levene's test (absolute deviations from group means)"
+        return "Brown-Forsythe test (Levene's test on absolute deviations from group medians)"
+
+
+def levene(*groups: Sequence[float], center: str = "mean") -> LeveneResult:
+    """Levene's test (``center="mean"``) or Brown–Forsythe (``center="median"``).
+
+    One-way ANOVA F on ``|x - center(group)|``.  Matches ``car::leveneTest(..., center=mean)``
+    and the default ``center=median``.  Note the default here is ``"mean"`` (classic Levene),
+    unlike scipy/car; every output names which.
+    """
+    if center not in ("mean", "median"):
+        raise ValueError(f"center must be 'mean' or 'median', not {center!r}")
+    gs = _as_groups(groups)
+    fn = np.mean if center == "mean" else np.median
+    z = [np.abs(g - fn(g)) for g in gs]
+    k = len(z)
+    n = np.array([g.size for g in z], dtype=float)
+    N = n.sum()
+    zbar_i = np.array([g.mean() for g in z])
+    zbar = np.concatenate(z).mean()
+    between = np.sum(n * (zbar_i - zbar) ** 2) / (k - 1)
+    within = sum(np.sum((g - m) ** 2) for g, m in zip(z, zbar_i)) / (N - k)
+    if within == 0:
+        f, p = (float("nan"), float("nan")) if between == 0 else (float("inf"), 0.0)
+    else:
+        f = float(between / within)
+        p = float(_st.f.sf(f, k - 1, N - k))
+    return LeveneResult(statistic=f, pvalue=p, df=(k - 1, int(N - k)), center=center)
+
+
+# --------------------------------------------------------------------------- comparison intervals
+@dataclass(frozen=True)
+class ComparisonIntervals:
+    """Mean ranks with comparison intervals ``center ± halfwidth`` (MATLAB multcompare style)."""
+
+    labels: tuple[str, ...]
+    center: np.ndarray
+    halfwidth: np.ndarray
+    alpha: float
+    ctype: str
+
+    @property
+    def lower(self) -> np.ndarray:
+        return self.center - self.halfwidth
+
+    @property
+    def upper(self) -> np.ndarray:
+        return self.center + self.halfwidth
+
+    def overlap(self, a: str, b: str) -> bool:
+        i, j = self.labels.index(a), self.labels.index(b)
+        return bool(self.lower[i] <= self.upper[j] and self.lower[j] <= self.upper[i])
+
+
+def comparison_intervals(groups: Mapping[str, Sequence[float]], *, alpha: float = 0.05,
+                         ctype: str = "bonferroni") -> ComparisonIntervals:
+    """Comparison intervals for Kruskal–Wallis mean ranks (Hochberg & Tamhane 1987).
+
+    For every pair the critical difference is ``d_ij = c · sqrt(σ²(1/n_i + 1/n_j))`` (σ² as in
+    :func:`dunn`); half-widths ``M`` solve ``M_i + M_j ≈ d_ij`` in least squares, exactly as
+    MATLAB's ``multcompare`` does, so that non-overlap ⇔ significance (exact for equal n and for
+    three groups).
+
+    Parameters
+    ----------
+    ctype : {"bonferroni", "tukey-kramer"}
+        Critical value: ``z_{1-α/(2m)}`` (consistent with Dunn/Bonferroni) or MATLAB's default
+        ``q_{1-α; k, ∞} / sqrt(2)``.
+    """
+    labels, gs = _labelled(groups)
+    kw = kruskal_wallis(*gs)
+    k = len(gs)
+    N = kw.n_total
+    sigma2 = N * (N + 1) / 12.0 - kw.tie_sum / (12.0 * (N - 1))
+    m = k * (k - 1) // 2
+    if ctype == "bonferroni":
+        crit = _st.norm.isf(alpha / (2 * m))
+    elif ctype == "tukey-kramer":
+        crit = _st.studentized_range.ppf(1 - alpha, k, 1e6) / np.sqrt(2)
+    else:
+        raise ValueError("ctype must be 'bonferroni' or 'tukey-kramer'")
+    rows, d = [], []
+    for i, j in combinations(range(k), 2):
+        row = np.zeros(k)
+        row[[i, j]] = 1.0
+        rows.append(row)
+        d.append(crit * np.sqrt(sigma2 * (1.0 / kw.n[i] + 1.0 / kw.n[j])))
+    if k == 2:
+        half = np.full(2, d[0] / 2.0)
+    else:
+        half = np.linalg.lstsq(np.array(rows), np.array(d), rcond=None)[0]
+    return ComparisonIntervals(labels=tuple(labels), center=kw.mean_ranks.copy(), halfwidth=half,
+                               alpha=alpha, ctype=ctype)

@@ -1,0 +1,337 @@
+"""``python -m pipeline metrics --build BUILD``: path metrics of the 21 runs, their statistics,
+a Fig. 2-like figure and a report beside the paper's numbers.
+
+Outputs (all atomic):
+
+* ``BUILD/metrics.csv`` — one row per condition × experiment: ``condition,experiment,plr,pr,cpd,
+  success,...`` (see :func:`pipeline.metrics.path_metrics` for every column);
+* ``BUILD/metrics_stats.json`` — per metric: mean/sd per condition, Kruskal–Wallis across
+  HO/GT/VFH, Levene's test (classic, mean-centred) with Brown–Forsythe (median-centred) beside
+  it, and pairwise mean-centred Levene tests with Bonferroni correction; every entry names its
+  test and options;
+* ``BUILD/metrics_fig2.png`` — mean ± sd bars per condition for PLR, PR, CPD (like the
+  paper's Fig. 2) and the secondary metrics;
+* ``BUILD/metrics_report.md`` — our numbers beside the paper's, with a sentence on each
+  difference.
+
+The metric path of a run is its target (robot, or circled pedestrian in HO) from its first
+frame until it comes within 0.3 m of its goal (or the window's end when it never does).  CPD is
+normalised by the arena diagonal: the diagonal of the camera footprint (the ground area the
+video shows; :func:`pipeline.metrics.arena_diagonal`).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from itertools import combinations
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pipeline import metrics as M
+from pipeline.errors import InputError
+from pipeline.paths import CONDITIONS, REPO_ROOT, build_dir
+
+#: The paper's statistics (references.md §1, from the paper's "Analysis of performance metrics").
+PAPER = {
+    "ranking": {"plr": ["HO", "GT", "VFH"], "pr": ["HO", "GT", "VFH"], "cpd": ["GT", "HO", "VFH"]},
+    "kruskal_wallis_p": {"plr": 0.286, "pr": 0.400, "cpd": 0.834},
+    "levene": {"pr": (3.75, 0.043), "plr": (3.22, 0.064), "cpd": (2.31, 0.130)},
+    "levene_posthoc_pr": {("VFH", "HO"): 0.038, ("VFH", "GT"): 0.040, ("HO", "GT"): 0.97},
+}
+PRIMARY = ("plr", "pr", "cpd")
+SECONDARY = ("time_to_goal_s", "min_distance_m", "vital_space_intrusions", "jerk_m_s3",
+             "socnav_plr", "socnav_path_irregularity_rad", "socnav_cpd_mean_m")
+LABELS = {"plr": "PLR", "pr": "PR", "cpd": "CPD", "time_to_goal_s": "time to goal (s)",
+          "min_distance_m": "min distance (m)", "vital_space_intrusions": "vital-space intrusions",
+          "jerk_m_s3": "jerk (m/s³)", "socnav_plr": "SocNavBench PLR (L/d)",
+          "socnav_path_irregularity_rad": "SocNavBench path irregularity (rad)",
+          "socnav_cpd_mean_m": "SocNavBench CPD (m, mean)"}
+ALPHA = 0.05
+
+
+def vital_space() -> float:
+    """β of the GT model (``scenes/model.json``), the radius of a vital-space intrusion."""
+    raw = json.loads((REPO_ROOT / "scenes" / "model.json").read_text(encoding="utf-8"))
+    v = raw["beta_m"]
+    return float(v["value"] if isinstance(v, dict) else v)
+
+
+def run_arrays(traj: pd.DataFrame, info: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 2) target path up to its arrival, and (T, N, 2) others at the same frames."""
+    tgt = traj[traj["is_target"] == 1].sort_values("frame")
+    if info.get("success") and info.get("reached_goal_time_s") is not None:
+        last = int(round(info["reached_goal_time_s"] * info["fps"]))
+        tgt = tgt[tgt["frame"] <= last]
+    frames = tgt["frame"].to_numpy()
+    others = traj[(traj["is_target"] == 0) & traj["frame"].isin(frames)]
+    ids = np.unique(others["agent_id"].to_numpy())
+    arr = np.full((len(frames), len(ids), 2), np.nan)
+    fi = np.searchsorted(frames, others["frame"].to_numpy())
+    ai = np.searchsorted(ids, others["agent_id"].to_numpy())
+    arr[fi, ai] = others[["x_m", "y_m"]].to_numpy(float)
+    return tgt[["x_m", "y_m"]].to_numpy(float), arr
+
+
+def compute_rows(build: Path, experiments, diagonals: dict[str, float], beta: float) -> pd.DataFrame:
+    """metrics.csv rows for every condition × experiment (missing runs are an InputError)."""
+    rows = []
+    for cond in CONDITIONS:
+        for exp in experiments:
+            run = build / "runs" / cond / exp.id
+            for name in ("run.json", "trajectories.csv"):
+                if not (run / name).is_file():
+                    raise InputError(f"missing run output (run `python -m pipeline simulate --run "
+                                     f"{cond}/{exp.id}` first)", path=run / name)
+            info = json.loads((run / "run.json").read_text(encoding="utf-8"))
+            traj = pd.read_csv(run / "trajectories.csv")
+            missing = [c for c in ("frame", "agent_id", "x_m", "y_m", "is_target") if c not in traj]
+            if missing:
+                raise InputError("missing column", path=run / "trajectories.csv", line=1,
+                                 field=missing[0])
+            path, others = run_arrays(traj, info)
+            if len(path) < 2:
+                raise InputError("the target has fewer than two samples", path=run / "trajectories.csv")
+            m = M.path_metrics(path, others, goal=np.asarray(info["goal"], float),
+                               dt=1.0 / info["fps"], diagonal=diagonals[exp.scene],
+                               vital_space=beta,
+                               reached_time_s=info["reached_goal_time_s"] if info["success"] else None,
+                               start_time_s=float(traj.loc[traj["is_target"] == 1, "time_s"].min()))
+            rows.append({"condition": cond, "experiment": exp.id, **m, "scene": exp.scene,
+                         "target_agent": info["target_agent"], "planner": info["planner"]})
+    return pd.DataFrame(rows)
+
+
+def _clean(x) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    return x[np.isfinite(x)]
+
+
+def metric_stats(df: pd.DataFrame, metric: str) -> dict:
+    """Descriptives and the three tests for one metric (NaN values are left out and counted)."""
+    from analysis.stats import adjust_pvalues, kruskal_wallis, levene
+
+    groups = {c: _clean(df.loc[df["condition"] == c, metric]) for c in CONDITIONS}
+    out: dict = {"metric": metric, "descriptive": {
+        c: {"n": int(g.size), "mean": float(g.mean()) if g.size else None,
+            "sd": float(g.std(ddof=1)) if g.size > 1 else None,
+            "n_missing": int((df["condition"] == c).sum() - g.size)} for c, g in groups.items()},
+        "sd_convention": "sample standard deviation (ddof = 1)"}
+    if any(g.size < 2 for g in groups.values()):
+        out["note"] = "fewer than two values in a condition: tests not run"
+        return out
+    kw = kruskal_wallis(*groups.values())
+    out["kruskal_wallis"] = {"test": kw.method, "options": {"groups": list(CONDITIONS),
+                             "ties": "corrected", "p": "chi-squared approximation"},
+                             "statistic": kw.statistic, "df": kw.df, "pvalue": kw.pvalue}
+    for key, center in (("levene", "mean"), ("brown_forsythe", "median")):
+        lv = levene(*groups.values(), center=center)
+        out[key] = {"test": lv.method, "options": {"center": center, "groups": list(CONDITIONS)},
+                    "statistic": lv.statistic, "df": list(lv.df), "pvalue": lv.pvalue}
+    pairs = list(combinations(CONDITIONS, 2))
+    raw = [levene(groups[a], groups[b], center="mean") for a, b in pairs]
+    adj = adjust_pvalues([r.pvalue for r in raw], "bonferroni")
+    out["levene_posthoc"] = {
+        "test": "pairwise Levene's test (absolute deviations from group means), two groups at a time",
+        "options": {"center": "mean", "adjust": "bonferroni", "n_comparisons": len(pairs)},
+        "pairs": {f"{a}-{b}": {"statistic": r.statistic, "df": list(r.df), "pvalue_raw": r.pvalue,
+                                "pvalue": float(p)} for (a, b), r, p in zip(pairs, raw, adj)}}
+    return out
+
+
+def ranking(stats: dict) -> list[str]:
+    d = stats["descriptive"]
+    return sorted(CONDITIONS, key=lambda c: -(d[c]["mean"] if d[c]["mean"] is not None else -np.inf))
+
+
+def fig2(df: pd.DataFrame, stats: dict, dest: Path) -> None:
+    """Mean ± sd bars per condition: PLR, PR, CPD on top, secondary metrics below."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from pipeline.atomic import atomic_path
+
+    metrics = list(PRIMARY) + ["time_to_goal_s", "min_distance_m", "jerk_m_s3"]
+    colours = {"HO": "#4c72b0", "GT": "#55a868", "VFH": "#c44e52"}
+    fig, axes = plt.subplots(2, 3, figsize=(11, 6.5))
+    for ax, m, letter in zip(axes.ravel(), metrics, "abcdef"):
+        d = stats[m]["descriptive"]
+        means = [d[c]["mean"] if d[c]["mean"] is not None else np.nan for c in CONDITIONS]
+        sds = [d[c]["sd"] if d[c]["sd"] is not None else 0.0 for c in CONDITIONS]
+        ax.bar(CONDITIONS, means, yerr=sds, capsize=5, color=[colours[c] for c in CONDITIONS],
+               alpha=0.85)
+        for k, c in enumerate(CONDITIONS):
+            vals = _clean(df.loc[df["condition"] == c, m])
+            ax.scatter(np.full(vals.size, k) + np.linspace(-0.15, 0.15, max(vals.size, 1))[:vals.size],
+                       vals, s=12, color="k", zorder=3)
+        kw = stats[m].get("kruskal_wallis")
+        lv = stats[m].get("levene")
+        sub = "" if kw is None else f"KW p = {kw['pvalue']:.3f}; Levene F = {lv['statistic']:.2f}, p = {lv['pvalue']:.3f}"
+        ax.set_title(f"{letter}) {LABELS[m]}\n{sub}", fontsize=9)
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle("Path metrics per condition: mean ± sd over the 7 experiments (dots: runs)")
+    fig.tight_layout()
+    with atomic_path(dest) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+
+
+def _fmt(x, nd=3) -> str:
+    return "–" if x is None or (isinstance(x, float) and not np.isfinite(x)) else f"{x:.{nd}f}"
+
+
+def report(df: pd.DataFrame, stats: dict, fig_name: str, diagonals: dict, beta: float) -> str:
+    """The Markdown report, every comparison sentence derived from the numbers."""
+    L = ["# Path metrics: HO vs GT vs VFH", "",
+         "Generated by `python -m pipeline metrics`. Seven experiments per condition "
+         "(`scenes/experiments.json`); metrics per `references.md` §1: PLR = line of sight / path "
+         "length; PR = 1 − mean |heading − direction to the end| / π; CPD = mean closest "
+         "pedestrian distance / arena diagonal (camera footprint diagonal: "
+         + ", ".join(f"{s} {d:.2f} m" for s, d in sorted(diagonals.items()))
+         + f"). Vital space β = {beta:.3f} m (scenes/model.json).", "",
+         f"![Fig. 2-like metrics]({fig_name})", "", "## Runs", "",
+         "| experiment | scene | " + " | ".join(f"{c} success (time to goal)" for c in CONDITIONS) + " |",
+         "|---|---|" + "---|" * len(CONDITIONS)]
+    for exp in df["experiment"].unique():
+        cells = []
+        for c in CONDITIONS:
+            r = df[(df["condition"] == c) & (df["experiment"] == exp)].iloc[0]
+            cells.append(f"yes ({r['time_to_goal_s']:.2f} s)" if r["success"] else "**FAILED**")
+        scene = df.loc[df["experiment"] == exp, "scene"].iloc[0]
+        L.append(f"| {exp} | {scene} | " + " | ".join(cells) + " |")
+    n_fail = int((df["success"] == 0).sum())
+    L += ["", f"{len(df) - n_fail} of {len(df)} runs reached their goal"
+          + ("." if not n_fail else f"; {n_fail} did not (reported as failures above and kept in the statistics)."), ""]
+
+    L += ["## Means ± sd per condition", "", "| metric | " + " | ".join(CONDITIONS) + " |",
+          "|---|" + "---|" * len(CONDITIONS)]
+    for m in PRIMARY + SECONDARY:
+        d = stats[m]["descriptive"]
+        L.append(f"| {LABELS[m]} | " + " | ".join(f"{_fmt(d[c]['mean'])} ± {_fmt(d[c]['sd'])}"
+                                               for c in CONDITIONS) + " |")
+    L += ["", "SocNavBench's raw forms are listed for comparison: its PLR is L/d (≥ 1, lower is "
+          "better, the inverse of ours); its path irregularity is in radians with the heading "
+          "(SocNavBench's own code measures the position angle from the origin, a known bug not "
+          "copied); its CPD is in metres, not normalised.", ""]
+
+    L += ["## Rankings (higher is better)", "", "| metric | ours | paper | agreement |",
+          "|---|---|---|---|"]
+    for m in PRIMARY:
+        ours, theirs = ranking(stats[m]), PAPER["ranking"][m]
+        d = stats[m]["descriptive"]
+        pooled = np.sqrt(np.mean([d[c]["sd"] ** 2 for c in CONDITIONS]))
+        spread = (max(d[c]["mean"] for c in CONDITIONS) - min(d[c]["mean"] for c in CONDITIONS)) / pooled
+        if ours == theirs:
+            s = "same ranking as the paper"
+        else:
+            same = [c for c, t in zip(ours, theirs) if c == t]
+            s = ("differs from the paper" + (f" (only {', '.join(same)} in the same place)" if same else "")
+                 )
+        s += (f"; the largest difference between condition means is {spread:.2f} pooled sd, so "
+              + ("the ordering is within the run-to-run spread" if spread < 1 else "the ordering is clear"))
+        L.append(f"| {LABELS[m]} | {' > '.join(ours)} | {' > '.join(theirs)} | {s} |")
+
+    L += ["", "## Kruskal–Wallis across HO / GT / VFH (tie-corrected H, χ² p)", "",
+          "| metric | ours H (df) | ours p | paper p | agreement |", "|---|---|---|---|---|"]
+    for m in PRIMARY:
+        kw = stats[m].get("kruskal_wallis")
+        if kw is None:
+            L.append(f"| {LABELS[m]} | – | – | {PAPER['kruskal_wallis_p'][m]} | not computed |")
+            continue
+        ours_sig, paper_p = kw["pvalue"] < ALPHA, PAPER["kruskal_wallis_p"][m]
+        s = ("both not significant at α = 0.05: same conclusion" if not ours_sig and paper_p >= ALPHA
+             else "ours is significant at α = 0.05, the paper's is not: we find a difference in "
+                  "level the paper did not" if ours_sig else "the paper's is significant, ours is not")
+        L.append(f"| {LABELS[m]} | {kw['statistic']:.3f} ({kw['df']}) | {kw['pvalue']:.3f} | "
+                 f"{paper_p:.3f} | {s} |")
+
+    L += ["", "## Levene's test of equal variance across conditions", "",
+          "Classic Levene (absolute deviations from the group means), F(2, 18) with 7 runs per "
+          "condition; Brown–Forsythe (medians) beside it.", "",
+          "| metric | ours F (df), p | Brown–Forsythe F, p | paper F(2,18), p | agreement |",
+          "|---|---|---|---|---|"]
+    for m in PRIMARY:
+        lv, bf = stats[m].get("levene"), stats[m].get("brown_forsythe")
+        pf, pp = PAPER["levene"][m]
+        if lv is None:
+            L.append(f"| {LABELS[m]} | – | – | {pf}, {pp} | not computed |")
+            continue
+        ours_sig = lv["pvalue"] < ALPHA
+        if ours_sig == (pp < ALPHA):
+            s = "same conclusion at α = 0.05 (" + ("significant" if ours_sig else "not significant") + ")"
+        else:
+            s = ("the paper finds differential variability, we do not" if pp < ALPHA
+                 else "we find differential variability the paper did not")
+        d = stats[m]["descriptive"]
+        most = max(CONDITIONS, key=lambda c: d[c]["sd"])
+        s += f"; the most variable condition here is {most} (sd {d[most]['sd']:.3f})"
+        L.append(f"| {LABELS[m]} | {lv['statistic']:.2f} ({lv['df'][0]}, {lv['df'][1]}), "
+                 f"{lv['pvalue']:.3f} | {bf['statistic']:.2f}, {bf['pvalue']:.3f} | {pf}, {pp} | {s} |")
+
+    L += ["", "## Post-hoc: pairwise Levene (mean-centred), Bonferroni × 3", "",
+          "| metric | pair | ours p (raw) | ours p (Bonferroni) | paper p |", "|---|---|---|---|---|"]
+    for m in PRIMARY:
+        ph = stats[m].get("levene_posthoc")
+        if ph is None:
+            continue
+        for key, r in ph["pairs"].items():
+            a, b = key.split("-")
+            paper = PAPER["levene_posthoc_pr"].get((a, b), PAPER["levene_posthoc_pr"].get((b, a)))
+            paper_s = f"{paper:.3f}" if (m == "pr" and paper is not None) else "–"
+            L.append(f"| {LABELS[m]} | {a} vs {b} | {r['pvalue_raw']:.3f} | {r['pvalue']:.3f} | {paper_s} |")
+    ph = stats["pr"].get("levene_posthoc")
+    if ph is not None:
+        sig = [k for k, r in ph["pairs"].items() if r["pvalue"] < ALPHA]
+        L += ["", "The paper's post-hoc on PR found VFH more variable than both HO and GT "
+              "(p = 0.038, 0.040) and HO ≈ GT (p = 0.97). "
+              + ("Ours finds no significant pair after Bonferroni correction." if not sig
+                 else f"Ours finds significant pairs: {', '.join(sig)}.")
+              + " The paper does not name its post-hoc procedure; ours is stated above."]
+    L += ["", "## Caveats", "",
+          "* Seven runs per condition give little power: a difference in ranking or in p-value "
+          "between two such small samples is expected even when the planners behave alike.",
+          "* The robot inherits the replaced pedestrian's start, goal and speed, so the three "
+          "conditions are paired by experiment; like the paper we test them as independent groups.",
+          "* The paper does not define its arena diagonal or its PR normalisation precisely; ours "
+          "are stated at the top, so absolute CPD and PR values are not comparable to the paper's "
+          "figure, only rankings and tests are.", ""]
+    return "\n".join(L)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m pipeline metrics --build BUILD``."""
+    import scenes
+
+    from pipeline.atomic import atomic_path, write_text
+    from pipeline.experiments import CONFIG_PATH, load_experiments
+
+    ap = argparse.ArgumentParser(prog="python -m pipeline metrics", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--build", default=None, help="build folder holding runs/ (default build/)")
+    ap.add_argument("--config", default=str(CONFIG_PATH), help="experiment config")
+    args = ap.parse_args(argv)
+    build = build_dir(args.build)
+    exps = load_experiments(args.config)
+    diagonals = {}
+    for s in sorted({e.scene for e in exps}):
+        sc = scenes.load_scene(s, build=build)
+        diagonals[s] = M.arena_diagonal(sc.world_to_pixel, sc.image_size)
+    beta = vital_space()
+    df = compute_rows(build, exps, diagonals, beta)
+    stats = {m: metric_stats(df, m) for m in PRIMARY + SECONDARY}
+    doc = {"n_experiments": len(exps), "conditions": list(CONDITIONS), "alpha": ALPHA,
+           "arena_diagonal_m": diagonals, "vital_space_m": beta, "metrics": stats,
+           "paper": {"ranking": PAPER["ranking"], "kruskal_wallis_p": PAPER["kruskal_wallis_p"],
+                     "levene_F_p": {k: list(v) for k, v in PAPER["levene"].items()},
+                     "levene_posthoc_pr_p": {f"{a}-{b}": p for (a, b), p in PAPER["levene_posthoc_pr"].items()}}}
+    with atomic_path(build / "metrics.csv") as tmp:
+        df.to_csv(tmp, index=False, float_format="%.6g")
+    write_text(build / "metrics_stats.json", json.dumps(doc, indent=2, default=float) + "\n")
+    fig2(df, stats, build / "metrics_fig2.png")
+    write_text(build / "metrics_report.md", report(df, stats, "metrics_fig2.png", diagonals, beta))
+    ok = int(df["success"].sum())
+    print(f"metrics: {len(df)} runs ({ok} reached their goal) -> {build / 'metrics.csv'}, "
+          f"metrics_stats.json, metrics_fig2.png, metrics_report.md")
+    return 0

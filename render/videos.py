@@ -1,0 +1,401 @@
+"""Stage 3: the survey videos, their answer key and a review page.
+
+From every run folder (``BUILD/runs/<C>/<exp>/``) two videos are made: part two (plain
+arrows) and part three (the target circled in red); plus three training clips from a
+window of a real scene that is no experiment (reference image → faded image → plain grey,
+paper Fig. 3a–b).  Output, all under ``BUILD/videos/`` and replaced as a whole only when
+every video succeeded:
+
+* ``<set>/<video_id>.mp4`` (H.264) and ``.webm`` (VP9), set ∈ part2 | part3 | training;
+* ``<video_id>.json`` — per-arrow pixel tracks for the survey (no condition, no robot);
+* ``key.csv`` (``video_id,condition,experiment,set,target_agent``) and ``arrows.csv``
+  (``video_id,arrow,agent_id``) — researcher-only, never served to participants;
+* ``sheets/<video_id>.png`` contact sheets and ``index.html`` for the researcher's review.
+
+Video ids are a keyed hash (HMAC-SHA256) of set/condition/experiment, so the same build
+always gets the same ids while an id reveals nothing.  Arrow numbers are a per-video
+shuffle seeded from the id, so arrow order leaks nothing either.
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+import hmac
+import html
+import io
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Iterable
+
+import numpy as np
+import pandas as pd
+
+from pipeline.atomic import atomic_dir
+from pipeline.errors import InputError
+from pipeline.paths import CONDITIONS, REPO_ROOT
+from render import arrows
+from render.headings import smooth_headings
+from render.runs import Run, load_run
+from render.worker import VideoJob, render_job
+
+SETS = ("part2", "part3", "training")
+#: Training clips in the order the survey shows them (paper Fig. 3a → 3b → 3c).
+TRAINING_STEPS = ("image", "faded", "grey")
+#: Share of the reference image's contrast kept in the "faded" training clip.
+FADED_KEEP = 0.35
+#: Training clip length in seconds (the survey videos are ~15 s).
+TRAINING_SECONDS = 10.0
+#: Candidate training windows start on this grid (seconds).
+TRAINING_STEP_S = 1.0
+#: Gaps longer than this between an agent's samples mean it was absent in between.
+MAX_GAP_S = 1.0
+#: Key of the id hash.  Public by default (ids are then reproducible by anyone with the
+#: repository); set $TURINGWALK_VIDEO_KEY for a deployment where that matters.
+DEFAULT_ID_KEY = "turingwalk-video-ids-v1"
+ID_KEY_ENV = "TURINGWALK_VIDEO_KEY"
+#: Hex digits of the id (48 bits: no collision among a few dozen videos, checked anyway).
+ID_HEX = 12
+KEY_COLUMNS = ("video_id", "condition", "experiment", "set", "target_agent")
+ARROW_COLUMNS = ("video_id", "arrow", "agent_id")
+
+
+def video_id(key: str, *parts: str) -> str:
+    """Opaque deterministic id: HMAC-SHA256 of the parts under ``key``, hex-truncated."""
+    msg = "\x1f".join(parts).encode("utf-8")
+    return hmac.new(key.encode("utf-8"), msg, hashlib.sha256).hexdigest()[:ID_HEX]
+
+
+def arrow_order(vid: str, n: int) -> np.ndarray:
+    """The per-video shuffle: ``order[k]`` is the (sorted) agent index drawn as arrow k."""
+    seed = int.from_bytes(hashlib.sha256(f"arrows:{vid}".encode()).digest()[:8], "little")
+    return np.random.default_rng(seed).permutation(n)
+
+
+# --- pure layout: tracks in metres → per-frame pixel positions and headings ---------------------
+
+@dataclass
+class Layout:
+    """Agents of one window on the video frame grid.
+
+    ``agent_ids`` (K,) sorted; ``world`` / ``px`` (T, K, 2) with NaN where absent;
+    ``heading`` (T, K); ``visible`` (T, K) — present and centred inside the image.
+    """
+
+    agent_ids: np.ndarray
+    world: np.ndarray
+    px: np.ndarray
+    heading: np.ndarray
+    visible: np.ndarray
+
+
+def resample(frames_s: np.ndarray, values: np.ndarray, frames: np.ndarray,
+             max_gap: float) -> np.ndarray:
+    """Linear interpolation of one agent's samples onto ``frames``; NaN outside or in gaps.
+
+    Parameters
+    ----------
+    frames_s : (S,) increasing sample frames; values : (S, D); frames : (T,) target frames.
+    max_gap : sample gaps longer than this (frames) are treated as absence.
+    """
+    out = np.full((len(frames), values.shape[1]), np.nan)
+    inside = (frames >= frames_s[0]) & (frames <= frames_s[-1])
+    if not inside.any():
+        return out
+    f = frames[inside].astype(float)
+    for d in range(values.shape[1]):
+        out[inside, d] = np.interp(f, frames_s, values[:, d])
+    if len(frames_s) > 1:
+        j = np.clip(np.searchsorted(frames_s, f, side="right") - 1, 0, len(frames_s) - 2)
+        exact = np.isin(f, frames_s)
+        gap = (frames_s[j + 1] - frames_s[j]) > max_gap
+        idx = np.flatnonzero(inside)
+        out[idx[gap & ~exact]] = np.nan
+    return out
+
+
+def to_pixels(world_to_pixel: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """World (…, 2) → pixel (col, row) through a 3×3 homography."""
+    xy = np.asarray(xy, dtype=float)
+    h = np.concatenate([xy, np.ones(xy.shape[:-1] + (1,))], axis=-1) @ np.asarray(world_to_pixel).T
+    return h[..., :2] / h[..., 2:3]
+
+
+def build_layout(tracks: pd.DataFrame, start_frame: int, end_frame: int, fps: float,
+                 world_to_pixel: np.ndarray, image_size: tuple[int, int], *,
+                 frame_step: int = 1, max_gap_s: float = MAX_GAP_S) -> Layout:
+    """Place every agent of ``tracks`` (frame, agent_id, x_m, y_m) on the video's frames."""
+    frames = np.arange(start_frame, end_frame + 1, frame_step)
+    t = len(frames)
+    ids = np.unique(tracks["agent_id"].to_numpy())
+    world = np.full((t, len(ids), 2), np.nan)
+    sub = tracks.sort_values(["agent_id", "frame"], kind="stable")
+    for k, (_, g) in enumerate(sub.groupby("agent_id", sort=True)):
+        world[:, k] = resample(g["frame"].to_numpy(float), g[["x_m", "y_m"]].to_numpy(float),
+                               frames, max_gap_s * fps)
+    px = to_pixels(world_to_pixel, world)
+    heading = np.zeros((t, len(ids)))
+    present = np.isfinite(px).all(axis=-1)
+    for k in range(len(ids)):
+        edges = np.diff(np.concatenate([[0], present[:, k].astype(np.int8), [0]]))
+        for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+            heading[a:b, k] = smooth_headings(px[a:b, k], world[a:b, k], fps / frame_step)
+    w, h = image_size
+    visible = present & (px[..., 0] >= 0) & (px[..., 0] <= w - 1) & (px[..., 1] >= 0) \
+        & (px[..., 1] <= h - 1)
+    return Layout(agent_ids=ids, world=world, px=px, heading=heading, visible=visible)
+
+
+def make_job(layout: Layout, vid: str, set_name: str, fps: float, image_size: tuple[int, int],
+             *, target_agent: int | None, circle: bool,
+             background: np.ndarray | None = None) -> tuple[VideoJob, list[int], int | None]:
+    """Shuffle a layout's agents into arrows; return the job, arrow→agent ids, target arrow."""
+    keep = layout.visible.any(axis=0)  # agents never on screen get no arrow
+    ids = layout.agent_ids[keep]
+    order = arrow_order(vid, len(ids))
+    cols = np.flatnonzero(keep)[order]
+    target_arrow = None
+    if target_agent is not None:
+        hit = np.flatnonzero(ids[order] == target_agent)
+        if len(hit) != 1:
+            raise InputError(f"target agent {target_agent} is never inside the image",
+                             field="target_agent")
+        target_arrow = int(hit[0])
+    w, h = image_size
+    job = VideoJob(video_id=vid, set=set_name, fps=float(fps), width=int(w), height=int(h),
+                   xy=layout.px[:, cols], heading=layout.heading[:, cols],
+                   visible=layout.visible[:, cols],
+                   circle_arrow=target_arrow if circle else None, background=background)
+    return job, [int(a) for a in ids[order]], target_arrow
+
+
+# --- training window ------------------------------------------------------------------------------
+
+def training_window(tracks: pd.DataFrame, fps: float, seconds: float,
+                    exclude: Iterable[tuple[int, int]], *, step_s: float = TRAINING_STEP_S
+                    ) -> tuple[int, int]:
+    """The busiest window of ``seconds`` that overlaps no excluded (start, end) frame range.
+
+    "Busiest" is the largest mean number of agents present per frame; ties go to the
+    earliest start.  Deterministic; raises :class:`InputError` when no window is free.
+    """
+    frames = tracks["frame"].to_numpy()
+    lo, hi = int(frames.min()), int(frames.max())
+    length = int(round(seconds * fps))
+    counts = np.bincount(frames - lo, minlength=hi - lo + 1).astype(float)
+    csum = np.concatenate([[0.0], np.cumsum(counts)])
+    starts = np.arange(lo, hi - length + 2, max(1, int(round(step_s * fps))))
+    ends = starts + length - 1
+    ok = np.ones(len(starts), bool)
+    for a, b in exclude:
+        ok &= (ends < a) | (starts > b)
+    if not ok.any():
+        raise InputError(f"no {seconds:g} s window free of the experiments", field="training")
+    score = (csum[ends - lo + 1] - csum[starts - lo]) / length
+    score[~ok] = -1.0
+    best = int(np.argmax(score))
+    return int(starts[best]), int(ends[best])
+
+
+def load_reference_image(path: str | os.PathLike, image_size: tuple[int, int]) -> np.ndarray:
+    """The scene's reference photo as RGB uint8 at the scene's image size."""
+    import cv2
+
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise InputError("cannot read the reference image", path=path)
+    w, h = image_size
+    if img.shape[:2] != (h, w):
+        img = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+# --- the stage ------------------------------------------------------------------------------------
+
+def experiment_ids(config: Path | None = None) -> list[str]:
+    """Experiment ids from ``scenes/experiments.json`` (a list, or an object with "experiments")."""
+    path = Path(config) if config is not None else REPO_ROOT / "scenes" / "experiments.json"
+    if not path.is_file():
+        raise InputError("missing experiment config", path=path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as err:
+        raise InputError(f"not valid JSON: {err.msg}", path=path, line=err.lineno) from None
+    items = data.get("experiments", data) if isinstance(data, dict) else data
+    if not isinstance(items, list) or not all(isinstance(e, dict) and "id" in e for e in items):
+        raise InputError("expected a list of objects with an \"id\"", path=path, field="id")
+    return [str(e["id"]) for e in items]
+
+
+def discover_experiments(runs_dir: Path) -> list[str]:
+    """Experiment ids present under any condition folder of ``runs_dir``."""
+    found = {p.name for c in CONDITIONS for p in (runs_dir / c).glob("*") if p.is_dir()}
+    if not found:
+        raise InputError("no run folders (run `make simulate` first)", path=runs_dir)
+    return sorted(found)
+
+
+def _default_scene_loader(scene_id: str, build: Path):
+    import scenes
+
+    return scenes.load_scene(scene_id, build=build)
+
+
+@dataclass
+class Plan:
+    """All jobs of a render, plus the key and arrow tables (computed before any encoding)."""
+
+    jobs: list[VideoJob]
+    key_rows: list[dict]
+    arrow_rows: list[dict]
+
+
+def plan_videos(build: Path, *, experiments: list[str], id_key: str,
+                scene_loader: Callable = _default_scene_loader,
+                training_seconds: float = TRAINING_SECONDS,
+                training_scene: str | None = None) -> Plan:
+    """Check every input and lay out every video; nothing is written."""
+    runs_dir = Path(build) / "runs"
+    runs: list[Run] = [load_run(runs_dir, c, e) for c in CONDITIONS for e in experiments]
+    scene_cache: dict = {}
+
+    def scene(sid: str):
+        if sid not in scene_cache:
+            try:
+                scene_cache[sid] = scene_loader(sid, Path(build))
+            except FileNotFoundError as err:
+                raise InputError(f"scene {sid!r} is not extracted ({err})", path=err.filename,
+                                 field="scene") from None
+        return scene_cache[sid]
+
+    jobs, key_rows, arrow_rows = [], [], []
+    ids_seen: dict[str, str] = {}
+
+    def add(job, agents, target_arrow, condition, experiment):
+        if job.video_id in ids_seen:
+            raise InputError(f"video id collision between {ids_seen[job.video_id]} and "
+                             f"{job.set}/{condition}/{experiment}", field="video_id")
+        ids_seen[job.video_id] = f"{job.set}/{condition}/{experiment}"
+        jobs.append(job)
+        key_rows.append({"video_id": job.video_id, "condition": condition,
+                         "experiment": experiment, "set": job.set,
+                         "target_agent": "" if target_arrow is None else target_arrow})
+        arrow_rows.extend({"video_id": job.video_id, "arrow": k, "agent_id": a}
+                          for k, a in enumerate(agents))
+
+    # Training clips first: the survey shows them in key order (image → faded → grey).
+    candidates = [training_scene] if training_scene else list(dict.fromkeys(r.scene for r in runs))
+    chosen = next((s for s in candidates if scene(s).reference_image), None)
+    if chosen is None:
+        raise InputError(f"none of the scenes {candidates} has a reference image for the "
+                         "training clips", field="reference_image")
+    sc = scene(chosen)
+    start, end = training_window(sc.tracks, sc.fps, training_seconds,
+                                 [(r.start_frame, r.end_frame) for r in runs if r.scene == chosen])
+    tracks = sc.tracks[(sc.tracks["frame"] >= start) & (sc.tracks["frame"] <= end)]
+    lay = build_layout(tracks, start, end, sc.fps, sc.world_to_pixel, sc.image_size)
+    photo = load_reference_image(sc.reference_image, sc.image_size)
+    backgrounds = {"image": photo, "faded": arrows.faded(photo, keep=FADED_KEEP), "grey": None}
+    for step in TRAINING_STEPS:
+        vid = video_id(id_key, "training", step)
+        job, agents, _ = make_job(lay, vid, "training", sc.fps, sc.image_size, target_agent=None,
+                                  circle=False, background=backgrounds[step])
+        add(job, agents, None, "", "")
+
+    for set_name in ("part2", "part3"):
+        for run in runs:
+            sc = scene(run.scene)
+            lay = build_layout(run.tracks, run.start_frame, run.end_frame, run.fps,
+                               sc.world_to_pixel, sc.image_size)
+            vid = video_id(id_key, set_name, run.condition, run.experiment)
+            try:
+                job, agents, target = make_job(lay, vid, set_name, run.fps, sc.image_size,
+                                               target_agent=run.target_agent,
+                                               circle=set_name == "part3")
+            except InputError as err:
+                raise InputError(err.message, path=run.path / "trajectories.csv",
+                                 field="agent_id") from None
+            add(job, agents, target, run.condition, run.experiment)
+    return Plan(jobs=jobs, key_rows=key_rows, arrow_rows=arrow_rows)
+
+
+def _csv(rows: list[dict], columns: tuple[str, ...]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def index_html(key_rows: list[dict], results: dict[str, dict]) -> str:
+    """The researcher's review page: every video with its key and contact sheet."""
+    rows = []
+    for r in key_rows:
+        vid, s = r["video_id"], r["set"]
+        sizes = results[vid]["bytes"]
+        rows.append(
+            "<tr><td><code>{v}</code><br>{s}<br>{c} {e}<br>target arrow: {t}<br>"
+            "mp4 {m:.0f} kB, webm {w:.0f} kB</td>"
+            "<td><video controls muted preload=\"none\" width=\"360\" poster=\"sheets/{v}.png\">"
+            "<source src=\"{s}/{v}.webm\" type=\"video/webm\">"
+            "<source src=\"{s}/{v}.mp4\" type=\"video/mp4\"></video></td>"
+            "<td><a href=\"sheets/{v}.png\"><img src=\"sheets/{v}.png\" width=\"420\"></a></td></tr>"
+            .format(v=html.escape(vid), s=html.escape(s), c=html.escape(r["condition"] or "—"),
+                    e=html.escape(r["experiment"]), t=html.escape(str(r["target_agent"]) or "—"),
+                    m=sizes.get("mp4", 0) / 1e3, w=sizes.get("webm", 0) / 1e3))
+    return ("<!doctype html><html><head><meta charset=\"utf-8\"><title>turingwalk videos "
+            "(researcher review)</title><style>body{font-family:sans-serif}td{vertical-align:top;"
+            "padding:4px;border-bottom:1px solid #ccc}</style></head><body>"
+            "<h1>Survey videos — researcher review</h1><p>Contains the answer key: never serve "
+            "this page, <code>key.csv</code> or <code>arrows.csv</code> to participants.</p>"
+            f"<table>{''.join(rows)}</table></body></html>\n")
+
+
+def render_all(build: str | Path, *, experiments: list[str], jobs: int | None = None,
+               id_key: str = DEFAULT_ID_KEY, out: str | Path | None = None,
+               scene_loader: Callable = _default_scene_loader,
+               training_seconds: float = TRAINING_SECONDS, training_scene: str | None = None,
+               webm: bool = True, progress: bool = True) -> dict:
+    """Render every video of the study into ``out`` (default ``BUILD/videos``), atomically.
+
+    Returns a summary with the per-video results.
+    """
+    from tqdm import tqdm
+
+    plan = plan_videos(Path(build), experiments=experiments, id_key=id_key,
+                       scene_loader=scene_loader, training_seconds=training_seconds,
+                       training_scene=training_scene)
+    out = Path(out) if out is not None else Path(build) / "videos"
+    n_jobs = max(1, min(jobs or os.cpu_count() or 1, len(plan.jobs)))
+    results: dict[str, dict] = {}
+    bar = tqdm(total=len(plan.jobs), desc="render videos", unit="video", disable=not progress)
+    with atomic_dir(out) as tmp:
+        if n_jobs == 1:
+            for job in plan.jobs:
+                results[job.video_id] = render_job(job, tmp, webm=webm)
+                bar.update()
+        else:
+            import multiprocessing as mp
+
+            # spawn: workers start clean (no copied threads or locks), import only render.worker
+            with ProcessPoolExecutor(n_jobs, mp_context=mp.get_context("spawn")) as pool:
+                futures = [pool.submit(render_job, job, tmp, webm=webm) for job in plan.jobs]
+                try:
+                    for fut in as_completed(futures):
+                        res = fut.result()
+                        results[res["video_id"]] = res
+                        bar.update()
+                except BaseException:
+                    for f in futures:
+                        f.cancel()
+                    raise
+        bar.close()
+        (tmp / "key.csv").write_text(_csv(plan.key_rows, KEY_COLUMNS), encoding="utf-8")
+        (tmp / "arrows.csv").write_text(_csv(plan.arrow_rows, ARROW_COLUMNS), encoding="utf-8")
+        (tmp / "index.html").write_text(index_html(plan.key_rows, results), encoding="utf-8")
+    return {"out": str(out), "n_videos": len(plan.jobs), "jobs": n_jobs,
+            "n_frames": sum(j.n_frames for j in plan.jobs),
+            "sizes": [(j.width, j.height) for j in plan.jobs],
+            "results": [results[j.video_id] for j in plan.jobs]}

@@ -1,0 +1,81 @@
+"""``python -m survey {build,serve,export,simulate}`` — the questionnaire's command line."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from pipeline.errors import InputError, run_cli
+from pipeline.paths import build_dir
+
+USAGE = """usage: python -m survey <command> [options]
+
+commands:
+  build     build the site under BUILD/survey        (--build BUILD)
+  serve     run the survey web app                    (--host H --port P --db FILE [--build BUILD])
+  export    export a survey DB to format v1           (--db D --out DIR)
+  simulate  synthetic respondents in format v1        (--participants N --seed S --key KEY --out DIR)
+Each command has --help."""
+
+DEFAULT_SEED = 20240601
+
+
+def serve_main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m survey serve",
+                                 description="Serve the built survey and store answers in SQLite (WAL).")
+    ap.add_argument("--host", default="127.0.0.1")
+    ap.add_argument("--port", type=int, default=8000)
+    ap.add_argument("--db", required=True, help="SQLite file (created if missing)")
+    ap.add_argument("--build", default=None, help="build folder holding survey/ and videos/")
+    ap.add_argument("--seed", type=int, default=DEFAULT_SEED,
+                    help="seed of the per-participant video orders (fixed for the life of a DB)")
+    ap.add_argument("--export-token-file", default=None,
+                    help="file holding the researcher's export token (or set $TURINGWALK_EXPORT_TOKEN); "
+                         "without one the download endpoint is disabled")
+    ap.add_argument("--synchronous", choices=("NORMAL", "FULL"), default="NORMAL",
+                    help="SQLite durability: NORMAL survives a server crash, FULL also power loss (slower)")
+    ap.add_argument("--log-level", default="info")
+    args = ap.parse_args(argv)
+    import uvicorn
+
+    from .app import create_app
+    from .db import Store
+    from .study import load_study
+
+    build = build_dir(args.build)
+    token = os.environ.get("TURINGWALK_EXPORT_TOKEN")
+    if args.export_token_file:
+        token = Path(args.export_token_file).read_text().strip()
+    if token is not None and len(token) < 16:
+        raise InputError("export token must be at least 16 characters", field="export token")
+    study = load_study(build / "videos", need_files=False)
+    store = Store(args.db, study, seed=args.seed, synchronous=args.synchronous)
+    app = create_app(study, store, build / "survey", export_token=token)
+    uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level, server_header=False,
+                limit_concurrency=500, timeout_keep_alive=5)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(USAGE)
+        return 0 if argv else 2
+    cmd, rest = argv[0], argv[1:]
+    if cmd == "build":
+        from .build import main as m
+    elif cmd == "serve":
+        m = serve_main
+    elif cmd == "export":
+        from .export import main as m
+    elif cmd == "simulate":
+        from .simulate import main as m
+    else:
+        print(f"error: unknown command {cmd!r}\n{USAGE}", file=sys.stderr)
+        return 2
+    return run_cli(m, rest)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

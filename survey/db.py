@@ -1,0 +1,220 @@
+"""SQLite storage of the survey (WAL): participants, their video orders, answers, events.
+
+Every answer is committed as it arrives, so a closed browser or a killed server loses nothing
+already acknowledged (WAL with ``synchronous=NORMAL`` by default; ``FULL`` adds an fsync per
+commit and survives power loss too).  Primary keys make duplicates impossible:
+one answer per participant × part × position, one order row per participant × part × video.
+
+Tokens are stored only as SHA-256 hashes; participant ids (``P00001`` …) are what the
+export shows.  Orders are drawn from ``numpy.random.default_rng([seed, participant_seq])``,
+so the same server seed and arrival order give the same orders.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import secrets
+import sqlite3
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.errors import InputError
+
+from .study import Study
+
+SCHEMA_VERSION = "1"
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS participants (
+    seq INTEGER PRIMARY KEY AUTOINCREMENT,
+    participant_id TEXT NOT NULL UNIQUE,
+    token_hash TEXT NOT NULL UNIQUE,
+    created_at REAL NOT NULL,
+    consent_at REAL,
+    gender TEXT, age INTEGER, robotics_experience INTEGER, demographics_at REAL,
+    training_done_at REAL,
+    completed_at REAL
+);
+CREATE TABLE IF NOT EXISTS orders (
+    seq INTEGER NOT NULL REFERENCES participants(seq),
+    part INTEGER NOT NULL, position INTEGER NOT NULL, video_id TEXT NOT NULL,
+    PRIMARY KEY (seq, part, position), UNIQUE (seq, part, video_id)
+);
+CREATE TABLE IF NOT EXISTS starts (
+    seq INTEGER NOT NULL, part INTEGER NOT NULL, position INTEGER NOT NULL,
+    started_at REAL NOT NULL, n_requests INTEGER NOT NULL DEFAULT 1,
+    PRIMARY KEY (seq, part, position)
+);
+CREATE TABLE IF NOT EXISTS answers (
+    seq INTEGER NOT NULL, part INTEGER NOT NULL, position INTEGER NOT NULL,
+    video_id TEXT NOT NULL,
+    weird INTEGER, weird_agent INTEGER, click_x REAL, click_y REAL,
+    judged_human INTEGER, naturalness INTEGER,
+    rt_ms INTEGER, resumed INTEGER NOT NULL DEFAULT 0, answered_at REAL NOT NULL,
+    PRIMARY KEY (seq, part, position)
+);
+CREATE TABLE IF NOT EXISTS events (
+    id INTEGER PRIMARY KEY AUTOINCREMENT, seq INTEGER NOT NULL, type TEXT NOT NULL,
+    part INTEGER, position INTEGER, t_ms INTEGER, at REAL NOT NULL
+);
+"""
+
+ANSWER_FIELDS = ("weird", "weird_agent", "click_x", "click_y", "judged_human", "naturalness", "rt_ms")
+
+
+def hash_token(token: str) -> str:
+    return hashlib.sha256(token.encode("utf-8")).hexdigest()
+
+
+def draw_orders(study: Study, seed: int, seq: int) -> dict[int, list[str]]:
+    """Per-participant random orders of the part-2 and part-3 videos (pure, seeded)."""
+    rng = np.random.default_rng([seed, seq])
+    return {2: [study.part2[i] for i in rng.permutation(len(study.part2))],
+            3: [study.part3[i] for i in rng.permutation(len(study.part3))]}
+
+
+class Store:
+    """One SQLite connection used by the (single-threaded) ASGI event loop."""
+
+    def __init__(self, path: str | Path, study: Study, *, seed: int, synchronous: str = "NORMAL"):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.study, self.seed = study, seed
+        self._orders: dict[int, dict[int, list[str]]] = {}
+        self.con = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
+        self.con.row_factory = sqlite3.Row
+        self.con.execute("PRAGMA journal_mode=WAL")
+        if synchronous not in ("NORMAL", "FULL"):
+            raise ValueError("synchronous must be NORMAL or FULL")
+        # WAL + NORMAL: a commit survives a crash of the server process (or a closed browser);
+        # FULL also survives power loss, at one fsync per answer.
+        self.con.execute(f"PRAGMA synchronous={synchronous}")
+        self.con.execute("PRAGMA foreign_keys=ON")
+        self.con.execute("PRAGMA busy_timeout=5000")
+        self.con.executescript(SCHEMA)
+        self._bind_study()
+
+    def _bind_study(self) -> None:
+        """Snapshot the study in the DB (so export needs nothing else); refuse a different one."""
+        cur = dict(self.con.execute("SELECT key, value FROM meta").fetchall())
+        if not cur:
+            with self.tx():
+                for k, v in (("schema_version", SCHEMA_VERSION), ("study_fingerprint", self.study.fingerprint),
+                             ("study", json.dumps(self.study.to_json())), ("seed", str(self.seed))):
+                    self.con.execute("INSERT INTO meta VALUES (?, ?)", (k, v))
+            return
+        if cur.get("study_fingerprint") != self.study.fingerprint:
+            raise InputError("this database was started with a different video key; use a new --db",
+                             path=self.path, field="study_fingerprint")
+        if cur.get("seed") != str(self.seed):
+            raise InputError(f"this database was started with --seed {cur.get('seed')}", path=self.path, field="seed")
+
+    def tx(self):
+        con = self.con
+
+        class _Tx:
+            def __enter__(self_):
+                con.execute("BEGIN IMMEDIATE")
+
+            def __exit__(self_, et, ev, tb):
+                con.execute("COMMIT" if et is None else "ROLLBACK")
+                return False
+
+        return _Tx()
+
+    def close(self) -> None:
+        self.con.close()
+
+    # --- participants ---------------------------------------------------------------
+    def create_participant(self) -> tuple[str, str]:
+        token = secrets.token_urlsafe(32)
+        now = time.time()
+        with self.tx():
+            seq = self.con.execute("SELECT COALESCE(MAX(seq), 0) + 1 FROM participants").fetchone()[0]
+            pid = f"P{seq:05d}"
+            self.con.execute("INSERT INTO participants (seq, participant_id, token_hash, created_at, consent_at)"
+                             " VALUES (?, ?, ?, ?, ?)", (seq, pid, hash_token(token), now, now))
+            for part, ids in draw_orders(self.study, self.seed, seq).items():
+                self.con.executemany("INSERT INTO orders VALUES (?, ?, ?, ?)",
+                                     [(seq, part, i + 1, v) for i, v in enumerate(ids)])
+        return token, pid
+
+    def participant(self, token: str) -> sqlite3.Row | None:
+        return self.con.execute("SELECT * FROM participants WHERE token_hash = ?", (hash_token(token),)).fetchone()
+
+    def set_demographics(self, seq: int, gender: str, age: int, exp: int) -> bool:
+        with self.tx():
+            cur = self.con.execute("UPDATE participants SET gender=?, age=?, robotics_experience=?, demographics_at=?"
+                                   " WHERE seq=? AND demographics_at IS NULL", (gender, age, exp, time.time(), seq))
+        return cur.rowcount == 1
+
+    def set_training_done(self, seq: int) -> None:
+        with self.tx():
+            self.con.execute("UPDATE participants SET training_done_at=? WHERE seq=? AND training_done_at IS NULL",
+                             (time.time(), seq))
+
+    def orders(self, seq: int) -> dict[int, list[str]]:
+        if seq in self._orders:  # orders never change once drawn
+            return self._orders[seq]
+        out = {2: [], 3: []}
+        for r in self.con.execute("SELECT part, video_id FROM orders WHERE seq=? ORDER BY part, position", (seq,)):
+            out[r["part"]].append(r["video_id"])
+        if out[2]:
+            self._orders[seq] = out
+        return out
+
+    def answers(self, seq: int) -> dict[tuple[int, int], sqlite3.Row]:
+        return {(r["part"], r["position"]): r
+                for r in self.con.execute("SELECT * FROM answers WHERE seq=?", (seq,))}
+
+    def starts(self, seq: int) -> set[tuple[int, int]]:
+        return {(r[0], r[1]) for r in self.con.execute("SELECT part, position FROM starts WHERE seq=?", (seq,))}
+
+    def record_start(self, seq: int, part: int, position: int) -> bool:
+        """Record that a video started playing; False if it had already started (no replay)."""
+        with self.tx():
+            cur = self.con.execute("INSERT OR IGNORE INTO starts (seq, part, position, started_at) VALUES (?,?,?,?)",
+                                   (seq, part, position, time.time()))
+            if cur.rowcount == 0:
+                self.con.execute("UPDATE starts SET n_requests = n_requests + 1 WHERE seq=? AND part=? AND position=?",
+                                 (seq, part, position))
+        return cur.rowcount == 1
+
+    def record_answer(self, seq: int, part: int, position: int, video_id: str, values: dict,
+                      resumed: bool, n_total: int) -> None:
+        with self.tx():
+            self.con.execute(
+                "INSERT INTO answers (seq, part, position, video_id, weird, weird_agent, click_x, click_y,"
+                " judged_human, naturalness, rt_ms, resumed, answered_at) VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?)",
+                (seq, part, position, video_id, *(values.get(k) for k in ANSWER_FIELDS), int(resumed), time.time()))
+            n = self.con.execute("SELECT COUNT(*) FROM answers WHERE seq=?", (seq,)).fetchone()[0]
+            if n == n_total:
+                self.con.execute("UPDATE participants SET completed_at=? WHERE seq=?", (time.time(), seq))
+
+    def count_events(self, seq: int) -> int:
+        return self.con.execute("SELECT COUNT(*) FROM events WHERE seq=?", (seq,)).fetchone()[0]
+
+    def record_event(self, seq: int, type_: str, part, position, t_ms) -> None:
+        with self.tx():
+            self.con.execute("INSERT INTO events (seq, type, part, position, t_ms, at) VALUES (?,?,?,?,?,?)",
+                             (seq, type_, part, position, t_ms, time.time()))
+
+
+def open_readonly(path: str | Path) -> tuple[sqlite3.Connection, Study, dict]:
+    """Open a survey DB for export; returns the connection, the study snapshot and meta."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("database not found", path=path)
+    con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    con.row_factory = sqlite3.Row
+    try:
+        meta = dict(con.execute("SELECT key, value FROM meta").fetchall())
+    except sqlite3.DatabaseError as err:
+        raise InputError(f"not a survey database: {err}", path=path) from None
+    if meta.get("schema_version") != SCHEMA_VERSION:
+        raise InputError(f"schema version {meta.get('schema_version')!r}, expected {SCHEMA_VERSION}", path=path,
+                         field="schema_version")
+    return con, Study.from_json(json.loads(meta["study"])), meta
