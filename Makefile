@@ -22,7 +22,7 @@ CONDITIONS := HO GT VFH
 EXPERIMENTS := $(shell sed -n 's/.*"id": *"\([^"]*\)".*/\1/p' scenes/experiments.json 2>/dev/null)
 RUNS := $(foreach c,$(CONDITIONS),$(foreach e,$(EXPERIMENTS),$(BUILD)/runs/$(c)/$(e)/trajectories.csv))
 
-SCENES_SRC := $(wildcard scenes/*.py) pipeline/extract.py
+SCENES_SRC := $(wildcard scenes/*.py) scenes/data_manifest.json pipeline/extract.py
 MODEL_SRC := $(wildcard pipeline/model/*.py) $(wildcard pipeline/planners/*.py) scenes/model.json
 SIM_SRC := pipeline/simulate.py pipeline/experiments.py scenes/experiments.json $(MODEL_SRC)
 RENDER_SRC := $(wildcard render/*.py)

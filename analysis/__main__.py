@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from pipeline.atomic import atomic_dir
-from pipeline.errors import run_cli
+from pipeline.errors import InputError, run_cli
 
 
 def survey_main(argv: list[str] | None = None) -> int:
@@ -46,9 +46,12 @@ def survey_main(argv: list[str] | None = None) -> int:
     if args.exclude_invalid:
         for p in export.problems:
             print(f"excluded because: {p}", file=sys.stderr)
-    stats = analyse(export, seed=args.seed, n_boot=args.bootstrap,
-                    boot_size=args.bootstrap_size, posthoc=args.posthoc,
-                    progress=sys.stderr.isatty())
+    try:
+        stats = analyse(export, seed=args.seed, n_boot=args.bootstrap,
+                        boot_size=args.bootstrap_size, posthoc=args.posthoc,
+                        progress=sys.stderr.isatty())
+    except ValueError as err:  # e.g. too few participants left, a condition with no trials
+        raise InputError(f"cannot analyse this export: {err}", path=args.responses) from None
     stats["input"] = {"participants": str(args.participants), "responses": str(args.responses),
                       "key": str(args.key)}
     stats["sample"]["problems"] = [str(p) for p in export.problems]
@@ -63,10 +66,14 @@ COMMANDS = {"survey": survey_main}
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
-        print("usage: python -m analysis survey --participants P --responses R --key K "
-              "--out DIR --seed S [--help]", file=sys.stderr)
-        return 0 if argv and argv[0] in ("-h", "--help") else 2
+    usage = ("usage: python -m analysis survey --participants P --responses R --key K "
+             "--out DIR --seed S [--help]")
+    if argv and argv[0] in ("-h", "--help"):
+        print(usage)
+        return 0
+    if not argv or argv[0] not in COMMANDS:
+        print(f"error: unknown command {argv[0]!r}\n{usage}" if argv else usage, file=sys.stderr)
+        return 2
     return COMMANDS[argv[0]](argv[1:])
 
 

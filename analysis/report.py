@@ -24,7 +24,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-CONDITIONS = ("HO", "GT", "VFH")
+from pipeline.paths import CONDITIONS  # noqa: E402
+
 COLORS = {"HO": "#4c72b0", "GT": "#55a868", "VFH": "#c44e52"}
 FIGURES = ("fig4_weird.png", "fig5_mean_ranks.png", "fig6_naturalness.png")
 _PNG_META = {"Software": None}  # no version string: same inputs → same bytes
@@ -228,11 +229,23 @@ img {{ max-width: 100%; }}
 """
 
 
+def json_safe(obj):
+    """``obj`` with every non-finite float (an undefined statistic) replaced by ``None``, so
+    ``stats.json`` is strict JSON (``NaN``/``Infinity`` are not)."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
 def write_report(stats: dict, out: Path) -> None:
     """Write ``stats.json``, the figures and ``report.html`` into the folder ``out``."""
     out = Path(out)
-    (out / "stats.json").write_text(json.dumps(stats, indent=2, sort_keys=False) + "\n",
-                                    encoding="utf-8")
+    (out / "stats.json").write_text(json.dumps(json_safe(stats), indent=2, sort_keys=False,
+                                               allow_nan=False) + "\n", encoding="utf-8")
     fig4(stats, out / FIGURES[0])
     fig5(stats, out / FIGURES[1])
     fig6(stats, out / FIGURES[2])

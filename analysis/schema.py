@@ -35,10 +35,9 @@ import numpy as np
 import pandas as pd
 
 from pipeline.errors import InputError
-from pipeline.paths import ROBOT_ID
+from pipeline.paths import CONDITIONS, ROBOT_ID
 
 FORMAT_VERSION = 1
-CONDITIONS = ("HO", "GT", "VFH")
 ROBOT_CONDITIONS = ("GT", "VFH")
 GENDERS = ("female", "male", "other", "prefer_not_to_say")
 AGE_RANGE = (16, 100)
@@ -122,7 +121,7 @@ def _read_rows(path: Path, required: tuple[str, ...], problems: list[Problem]):
     """Read a CSV as strings; yield ``(line_number, row_dict)``.  Missing columns → problems."""
     name = path.name
     try:
-        fh = open(path, newline="", encoding="utf-8")
+        fh = open(path, newline="", encoding="utf-8-sig")  # -sig: spreadsheets add a BOM
     except OSError as err:
         problems.append(Problem(str(path), None, None, f"cannot read file: {err.strerror}"))
         return None, []

@@ -248,7 +248,21 @@ def pairwise_mann_whitney(groups: Mapping[str, Sequence[float]], adjust: str = "
                           method: str = "asymptotic", continuity: bool = True) -> PairwiseResult:
     """Pairwise two-sided Mann–Whitney U tests with adjusted p-values (alternative to Dunn).
 
-    ``statistic`` is U of the first group of each pair.
+    Parameters
+    ----------
+    groups : mapping of str to array_like
+        Labelled samples; pairs are formed in the mapping's order.
+    adjust : {"bonferroni", "holm", "none"}
+        Multiple-comparison adjustment over the ``k(k-1)/2`` pairs.
+    method : {"asymptotic", "exact", "auto"}
+        Passed to :func:`mann_whitney` for every pair.
+    continuity : bool
+        Continuity correction of the normal approximation.
+
+    Returns
+    -------
+    PairwiseResult
+        ``statistic`` is U of the first group of each pair; ``pvalue`` adjusted.
     """
     labels, gs = _labelled(groups)
     pairs, u, p = [], [], []
@@ -349,9 +363,20 @@ def wilcoxon_signed_rank(x: Sequence[float], y: Sequence[float] | None = None, *
 
     Parameters
     ----------
+    x, y : array_like
+        Paired samples (``y`` omitted: one-sample test of ``x`` against 0).
+    alternative : {"two-sided", "less", "greater"}
     method : {"exact", "asymptotic"}
-        ``"exact"`` refuses ties and zero differences.
+        ``"exact"`` refuses ties and zero differences; ``"asymptotic"`` is the normal
+        approximation with continuity correction (R's ``exact=FALSE, correct=TRUE``).
+
+    Returns
+    -------
+    WilcoxonResult
+        ``statistic`` is R's ``V`` (sum of the ranks of the positive differences).
     """
+    if method not in ("exact", "asymptotic"):
+        raise ValueError(f"method must be exact or asymptotic, not {method!r}")
     d = np.asarray(x, float) - (0.0 if y is None else np.asarray(y, float))
     if method == "exact" and (np.any(d == 0) or np.unique(np.abs(d)).size < d.size):
         raise ValueError("exact signed-rank p-values assume no ties and no zero differences")

@@ -27,9 +27,9 @@ from tqdm import tqdm
 
 from analysis import stats
 from analysis.power import kruskal_wallis_sample_size
+from analysis.schema import ROBOT_CONDITIONS
+from pipeline.paths import CONDITIONS
 
-CONDITIONS = ("HO", "GT", "VFH")
-ROBOT_CONDITIONS = ("GT", "VFH")
 LIKERT = (1, 2, 3, 4, 5)
 #: Paper: bootstrap subsample size (= the a-priori sample size) and number of iterations.
 BOOT_SIZE = 152
@@ -231,6 +231,8 @@ def analyse(export, *, seed: int, n_boot: int = N_BOOT, boot_size: int = BOOT_SI
     posthoc : {"dunn", "mann_whitney"}
         Post-hoc after Kruskal–Wallis, both Bonferroni-adjusted.
     """
+    if n_boot < 0 or boot_size < 2:
+        raise ValueError(f"need n_boot >= 0 and boot_size >= 2 (got {n_boot}, {boot_size})")
     parts = export.participants
     panel = build_panel(export.responses, parts["participant_id"])
     n = len(panel.participant_ids)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -45,6 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     build = build_dir(args.build)
     runs = [f"{c}/{e.id}" for c in CONDITIONS for e in load_experiments(args.config)]
+    load_before = os.getloadavg()[0]
+    cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     results = []
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
@@ -52,13 +55,22 @@ def main(argv: list[str] | None = None) -> int:
         for f in tqdm(futures, desc="simulate", unit="run", disable=not sys.stderr.isatty()):
             results.append(f.result())
     wall = time.perf_counter() - t0
+    cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
     doc = {"bench": "simulate", "runs": len(runs), "jobs": args.jobs, "cpu_count": os.cpu_count(),
            "wall_s": round(wall, 3), "target_s": TARGET_S, "under_target": wall < TARGET_S,
            "failed_runs": [r["run"] for r in results if r["returncode"] != 0],
-           "sum_of_run_s": round(sum(r["seconds"] for r in results), 3), "per_run": results}
+           "sum_of_run_s": round(sum(r["seconds"] for r in results), 3),
+           # CPU seconds of all run processes: independent of other load on the machine;
+           # cpu_s / jobs is the wall time the runs would take on otherwise idle cores
+           "cpu_s": round(cpu, 3), "cpu_s_per_job": round(cpu / args.jobs, 3),
+           "load_average_1min": {"before": round(load_before, 2),
+                                 "after": round(os.getloadavg()[0], 2)},
+           "per_run": results}
     write_text(build / "bench" / "simulate.json", json.dumps(doc, indent=2) + "\n")
     print(f"simulate bench: {len(runs)} runs in {wall:.1f} s wall with {args.jobs} jobs "
-          f"(target < {TARGET_S:.0f} s: {'met' if wall < TARGET_S else 'NOT met'}); "
+          f"(target < {TARGET_S:.0f} s: {'met' if wall < TARGET_S else 'NOT met'}; "
+          f"{cpu:.1f} CPU s, load average {load_before:.1f}); "
           f"{len(doc['failed_runs'])} failed", file=sys.stderr)
     return 0 if not doc["failed_runs"] else 1
 

@@ -6,7 +6,7 @@ registry; ``--source DIR`` for any folder laid out like it) this writes
 * ``OUT/tracks/<scene>.csv`` — ``frame,time_s,agent_id,x_m,y_m``, every video frame while
   annotated, in the scene's world frame;
 * ``OUT/scenes/<scene>/`` — ``meta.json``, ``occupancy.png``, ``distance.npy``, ``groups.csv``,
-  ``reference.png`` (see :mod:`scenes.store`);
+  ``reference.png``, ``overlay.png`` (tracks + obstacles on the photo; see :mod:`scenes.store`);
 * ``OUT/rerun/tracks_<scene>.rrd`` — reference image, obstacles and agents on a ``time`` timeline;
 
 and lists the scenes that cannot be put in metres in ``OUT/scenes/unsupported.json``.  Bad input

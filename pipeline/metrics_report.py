@@ -41,10 +41,12 @@ PAPER = {
     "levene_posthoc_pr": {("VFH", "HO"): 0.038, ("VFH", "GT"): 0.040, ("HO", "GT"): 0.97},
 }
 PRIMARY = ("plr", "pr", "cpd")
-SECONDARY = ("time_to_goal_s", "min_distance_m", "vital_space_intrusions", "jerk_m_s3",
+SECONDARY = ("time_to_goal_s", "min_distance_m", "vital_space_intrusions", "socnav_collisions",
+             "jerk_m_s3",
              "socnav_plr", "socnav_path_irregularity_rad", "socnav_cpd_mean_m")
 LABELS = {"plr": "PLR", "pr": "PR", "cpd": "CPD", "time_to_goal_s": "time to goal (s)",
           "min_distance_m": "min distance (m)", "vital_space_intrusions": "vital-space intrusions",
+          "socnav_collisions": "collisions (< 0.44 m)",
           "jerk_m_s3": "jerk (m/s³)", "socnav_plr": "SocNavBench PLR (L/d)",
           "socnav_path_irregularity_rad": "SocNavBench path irregularity (rad)",
           "socnav_cpd_mean_m": "SocNavBench CPD (m, mean)"}
@@ -101,6 +103,19 @@ def compute_rows(build: Path, experiments, diagonals: dict[str, float], beta: fl
             rows.append({"condition": cond, "experiment": exp.id, **m, "scene": exp.scene,
                          "target_agent": info["target_agent"], "planner": info["planner"]})
     return pd.DataFrame(rows)
+
+
+def json_safe(obj):
+    """Numpy scalars → Python numbers; NaN/inf → None (strict JSON has no NaN)."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if np.isfinite(obj) else None
+    return obj
 
 
 def _clean(x) -> np.ndarray:
@@ -205,6 +220,15 @@ def report(df: pd.DataFrame, stats: dict, fig_name: str, diagonals: dict, beta: 
     L += ["", f"{len(df) - n_fail} of {len(df)} runs reached their goal"
           + ("." if not n_fail else f"; {n_fail} did not (reported as failures above and kept in the statistics)."), ""]
 
+    L += ["## Per run", "", "| condition | experiment | PLR | PR | CPD | min distance (m) | "
+          "vital-space intrusions | collisions (< 0.44 m) |", "|---|---|---|---|---|---|---|---|"]
+    for _, r in df.iterrows():
+        L.append(f"| {r['condition']} | {r['experiment']} | {r['plr']:.3f} | {r['pr']:.3f} | "
+                 f"{r['cpd']:.3f} | {r['min_distance_m']:.2f} | {int(r['vital_space_intrusions'])} | "
+                 f"{int(r['socnav_collisions'])} |")
+    L += ["", "Pedestrians replay the recording and never react to the robot, so an intrusion or "
+          "collision can be a pedestrian walking into a robot that kept its course or yielded too "
+          "little; in HO it is two real people passing close.", ""]
     L += ["## Means ± sd per condition", "", "| metric | " + " | ".join(CONDITIONS) + " |",
           "|---|" + "---|" * len(CONDITIONS)]
     for m in PRIMARY + SECONDARY:
@@ -212,7 +236,7 @@ def report(df: pd.DataFrame, stats: dict, fig_name: str, diagonals: dict, beta: 
         L.append(f"| {LABELS[m]} | " + " | ".join(f"{_fmt(d[c]['mean'])} ± {_fmt(d[c]['sd'])}"
                                                for c in CONDITIONS) + " |")
     L += ["", "SocNavBench's raw forms are listed for comparison: its PLR is L/d (≥ 1, lower is "
-          "better, the inverse of ours); its path irregularity is in radians with the heading "
+          "better, the inverse of ours; it can dip below 1 because a path ends 0.3 m short of the goal); its path irregularity is in radians with the heading "
           "(SocNavBench's own code measures the position angle from the origin, a known bug not "
           "copied); its CPD is in metres, not normalised.", ""]
 
@@ -221,16 +245,20 @@ def report(df: pd.DataFrame, stats: dict, fig_name: str, diagonals: dict, beta: 
     for m in PRIMARY:
         ours, theirs = ranking(stats[m]), PAPER["ranking"][m]
         d = stats[m]["descriptive"]
-        pooled = np.sqrt(np.mean([d[c]["sd"] ** 2 for c in CONDITIONS]))
-        spread = (max(d[c]["mean"] for c in CONDITIONS) - min(d[c]["mean"] for c in CONDITIONS)) / pooled
+        sds = [d[c]["sd"] for c in CONDITIONS if d[c]["sd"] is not None]
+        means = [d[c]["mean"] for c in CONDITIONS if d[c]["mean"] is not None]
+        pooled = np.sqrt(np.mean(np.square(sds))) if sds else np.nan
+        spread = (max(means) - min(means)) / pooled if len(means) > 1 and pooled > 0 else np.nan
         if ours == theirs:
             s = "same ranking as the paper"
         else:
             same = [c for c, t in zip(ours, theirs) if c == t]
             s = ("differs from the paper" + (f" (only {', '.join(same)} in the same place)" if same else "")
                  )
-        s += (f"; the largest difference between condition means is {spread:.2f} pooled sd, so "
-              + ("the ordering is within the run-to-run spread" if spread < 1 else "the ordering is clear"))
+        if np.isfinite(spread):
+            s += (f"; the largest difference between condition means is {spread:.2f} pooled sd, so "
+                  + ("the ordering is within the run-to-run spread" if spread < 1
+                     else "the ordering is clear"))
         L.append(f"| {LABELS[m]} | {' > '.join(ours)} | {' > '.join(theirs)} | {s} |")
 
     L += ["", "## Kruskal–Wallis across HO / GT / VFH (tie-corrected H, χ² p)", "",
@@ -294,6 +322,9 @@ def report(df: pd.DataFrame, stats: dict, fig_name: str, diagonals: dict, beta: 
           "between two such small samples is expected even when the planners behave alike.",
           "* The robot inherits the replaced pedestrian's start, goal and speed, so the three "
           "conditions are paired by experiment; like the paper we test them as independent groups.",
+          "* Pedestrians enter the annotation where they enter the camera view, so a robot near "
+          "the image border can have one appear right beside it (a close approach neither planner "
+          "could foresee); the minimum distances above include such cases.",
           "* The paper does not define its arena diagonal or its PR normalisation precisely; ours "
           "are stated at the top, so absolute CPD and PR values are not comparable to the paper's "
           "figure, only rankings and tests are.", ""]
@@ -328,7 +359,7 @@ def main(argv: list[str] | None = None) -> int:
                      "levene_posthoc_pr_p": {f"{a}-{b}": p for (a, b), p in PAPER["levene_posthoc_pr"].items()}}}
     with atomic_path(build / "metrics.csv") as tmp:
         df.to_csv(tmp, index=False, float_format="%.6g")
-    write_text(build / "metrics_stats.json", json.dumps(doc, indent=2, default=float) + "\n")
+    write_text(build / "metrics_stats.json", json.dumps(json_safe(doc), indent=2, allow_nan=False) + "\n")
     fig2(df, stats, build / "metrics_fig2.png")
     write_text(build / "metrics_report.md", report(df, stats, "metrics_fig2.png", diagonals, beta))
     ok = int(df["success"].sum())

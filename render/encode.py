@@ -1,7 +1,10 @@
 """Deterministic H.264/MP4 and VP9/WebM encoding (and probing) with imageio-ffmpeg's ffmpeg.
 
-One ffmpeg process per video reads raw RGB frames on stdin and writes both files at once,
-so each frame is produced and piped only once.  Determinism: fixed encoder settings, one
+One ffmpeg process per video reads raw frames on stdin and writes both files at once, so
+each frame is produced and piped only once.  Frames are drawn in RGB and converted to
+yuv420p here with OpenCV (BT.601 limited range, the same matrix ffmpeg's own conversion
+uses): 0.2 ms a frame against about 1.8 ms in ffmpeg's bit-exact swscale, and half the bytes
+through the pipe.  Determinism: fixed encoder settings, one
 encoder thread (x264 and libvpx output depends on the thread count), bitexact muxing and
 no metadata, so the same frames give the same bytes on any machine with the same binary.
 """
@@ -18,12 +21,15 @@ import numpy as np
 
 #: H.264 for Safari/Chrome/Edge: yuv420p (the only pixel format every browser decodes),
 #: moov atom first (+faststart) so playback starts before the download ends.
-H264_ARGS = ("-c:v", "libx264", "-preset", "medium", "-crf", "20", "-profile:v", "high",
+H264_ARGS = ("-c:v", "libx264", "-preset", "veryfast", "-crf", "20", "-profile:v", "high",
              "-pix_fmt", "yuv420p", "-threads", "1", "-movflags", "+faststart")
-#: VP9 for Firefox/Chromium builds without H.264.  Constant quality; cpu-used 5 is libvpx's
-#: fast "good" preset — the content (arrows on flat grey) is easy.
-VP9_ARGS = ("-c:v", "libvpx-vp9", "-b:v", "0", "-crf", "33", "-deadline", "good",
-            "-cpu-used", "5", "-row-mt", "0", "-tile-columns", "0", "-threads", "1",
+#: VP9 for Firefox/Chromium builds without H.264.  Constant quality.  The content (arrows on
+#: flat grey) is easy, so the fast presets lose little: on a 15 s 720×576 clip, x264
+#: veryfast / libvpx realtime speed 6 take 1.4 s each against 2.4 s (x264 medium) and 5.0 s
+#: (libvpx good, speed 5), for files 0.8× / 1.4× the size.  Speed 6 in libvpx-vp9 is a fixed
+#: set of search features (no clock-driven adaptation), so the output stays deterministic.
+VP9_ARGS = ("-c:v", "libvpx-vp9", "-b:v", "0", "-crf", "33", "-deadline", "realtime",
+            "-cpu-used", "6", "-row-mt", "0", "-tile-columns", "0", "-threads", "1",
             "-pix_fmt", "yuv420p")
 #: Strip everything that could differ between runs (encoder version strings, dates, UIDs).
 BITEXACT_ARGS = ("-map_metadata", "-1", "-fflags", "+bitexact", "-flags:v", "+bitexact")
@@ -44,10 +50,10 @@ def rate(fps: float) -> str:
 
 def encode_command(mp4: Path | None, webm: Path | None, width: int, height: int, fps: float,
                    *, source: list[str] | None = None) -> list[str]:
-    """The ffmpeg command line: raw RGB on stdin (or ``source`` input args) → MP4 and/or WebM."""
+    """The ffmpeg command line: raw yuv420p on stdin (or ``source`` input args) → MP4 and/or WebM."""
     cmd = [ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-nostdin", "-y"]
     if source is None:
-        cmd += ["-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{width}x{height}",
+        cmd += ["-f", "rawvideo", "-pix_fmt", "yuv420p", "-s", f"{width}x{height}",
                 "-r", rate(fps), "-i", "pipe:0"]
     else:
         cmd += list(source)
@@ -58,6 +64,32 @@ def encode_command(mp4: Path | None, webm: Path | None, width: int, height: int,
     if mp4 is None and webm is None:
         raise ValueError("nothing to encode")
     return cmd
+
+
+#: Full-range (JPEG) chroma → BT.601 limited-range chroma, the matrix ffmpeg assumes for
+#: untagged SD yuv420p and OpenCV's RGB2YUV_I420 uses: c' = 128 + (224/255)·(c − 128).
+_CHROMA_SCALE = 224.0 / 255.0
+
+
+def rgb_to_i420(frame: np.ndarray) -> np.ndarray:
+    """RGB (H, W, 3) uint8 → planar yuv420p as a (H·3/2, W) uint8 array.
+
+    Luma per pixel (OpenCV); chroma from the 2×2 box average of RGB (OpenCV's own I420
+    conversion point-samples the top-left pixel, which shifts and aliases colour edges).
+    Chroma is within one level of the exact BT.601 value.
+    """
+    import cv2
+
+    frame = np.ascontiguousarray(frame)
+    h, w = frame.shape[:2]
+    out = cv2.cvtColor(frame, cv2.COLOR_RGB2YUV_I420)
+    small = cv2.resize(frame, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    ycrcb = cv2.convertScaleAbs(cv2.cvtColor(small, cv2.COLOR_RGB2YCrCb), alpha=_CHROMA_SCALE,
+                                beta=128.0 * (1.0 - _CHROMA_SCALE))
+    _, cr, cb = cv2.split(ycrcb)  # the scaled luma is not used
+    out[h:h + h // 4] = cb.reshape(h // 4, w)    # U = Cb
+    out[h + h // 4:] = cr.reshape(h // 4, w)     # V = Cr
+    return out
 
 
 class EncodeError(RuntimeError):
@@ -72,6 +104,8 @@ class Encoder:
     """
 
     def __init__(self, mp4: Path | None, webm: Path | None, width: int, height: int, fps: float):
+        if width % 2 or height % 2:
+            raise ValueError(f"yuv420p needs an even frame size, got {width}x{height}")
         self.width, self.height = int(width), int(height)
         self.n_frames = 0
         self._log = tempfile.TemporaryFile()
@@ -84,7 +118,7 @@ class Encoder:
             raise ValueError(f"frame must be uint8 ({self.height}, {self.width}, 3), got "
                              f"{frame.dtype} {frame.shape}")
         try:
-            self._proc.stdin.write(np.ascontiguousarray(frame).data)
+            self._proc.stdin.write(rgb_to_i420(frame).data)
         except BrokenPipeError:
             self._fail()
         self.n_frames += 1

@@ -304,11 +304,15 @@ def plan_videos(build: Path, *, experiments: list[str], id_key: str,
                                   circle=False, background=backgrounds[step])
         add(job, agents, None, "", "")
 
+    layouts = {}
+    for run in runs:
+        sc = scene(run.scene)
+        layouts[run.condition, run.experiment] = build_layout(
+            run.tracks, run.start_frame, run.end_frame, run.fps, sc.world_to_pixel, sc.image_size)
     for set_name in ("part2", "part3"):
         for run in runs:
             sc = scene(run.scene)
-            lay = build_layout(run.tracks, run.start_frame, run.end_frame, run.fps,
-                               sc.world_to_pixel, sc.image_size)
+            lay = layouts[run.condition, run.experiment]
             vid = video_id(id_key, set_name, run.condition, run.experiment)
             try:
                 job, agents, target = make_job(lay, vid, set_name, run.fps, sc.image_size,

@@ -32,6 +32,44 @@ def assemble_scene(spec: catalog.SceneSpec, src: Source, *, tracks: pd.DataFrame
                    extra_segments: np.ndarray | None = None,
                    group_id_map: dict[int, int] | None = None,
                    extra_meta: dict | None = None) -> Scene:
+    """Complete a dataset module's tracks into a :class:`Scene`.
+
+    Parameters
+    ----------
+    spec : scenes.catalog.SceneSpec
+        The scene's conventions (H input order, world shift, map.xml / destinations shifts).
+    src : scenes.source.Source
+        The folder being read; every file read is recorded with its SHA-256.
+    tracks : pandas.DataFrame
+        ``frame,time_s,agent_id,x_m,y_m`` already in the track frame.
+    H : (3, 3) numpy.ndarray
+        The scene's homography as parsed from ``spec.h_file``.
+    fps : float
+        Frame numbers per second of the scene's timeline.
+    pixel_mask : (H, W) bool array, optional
+        Obstacle pixels of an image mask (ETH ``map.png``); also gives the image size when
+        there is no reference image.
+    default_size : (W, H), optional
+        Image size when the folder has neither ``reference.png`` nor a mask (UCY: 720×576).
+    extra_segments : (S, 4) array, optional
+        More line obstacles in the track frame (the students03 vsp trailer).
+    group_id_map : dict, optional
+        ``groups.txt`` id → agent id; default: the ids are agent ids.
+    extra_meta : dict, optional
+        Added to :attr:`Scene.meta`.
+
+    Returns
+    -------
+    Scene
+        With ``world_to_pixel``, the obstacle grid (cell size chosen so the image footprint
+        holds about W×H cells), groups, destinations and the metadata ``meta.json`` stores.
+
+    Raises
+    ------
+    InputError
+        No way to know the image size, a mask whose size differs from the reference image, or
+        a malformed obstacle / groups / destinations file (naming file and line).
+    """
     folder = spec.folder
     ref_rel = f"{folder}/reference.png"
     if src.exists(ref_rel):

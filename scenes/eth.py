@@ -83,7 +83,9 @@ def build(spec: catalog.SceneSpec, src: Source) -> Scene:
     return assemble_scene(spec, src, tracks=tracks, H=H, fps=fps, pixel_mask=mask,
                           default_size=None,
                           extra_meta={"annotation_step_frames": _step(obs),
-                                      "frame_convention": "obsmat frame number"})
+                                      "frame_convention": "obsmat frame number",
+                                      "sampling": "every frame number, linear between the "
+                                                  "0.4 s obsmat samples"})
 
 
 def _step(obs: np.ndarray) -> int:

@@ -136,7 +136,10 @@ def load_scene(scene_id: str, build: str | Path | None = None) -> Scene:
         if not p.is_file():
             raise InputError(f"scene {scene_id!r} is not extracted (run `python -m pipeline "
                              f"extract --out {build}`)", path=p)
-    meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    try:
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as err:
+        raise InputError(f"invalid JSON: {err.msg}", path=meta_path, line=err.lineno) from None
     tracks = pd.read_csv(tpath, dtype={"frame": np.int64, "agent_id": np.int64,
                                        "time_s": float, "x_m": float, "y_m": float})
     obstacles = None
@@ -149,7 +152,13 @@ def load_scene(scene_id: str, build: str | Path | None = None) -> Scene:
         g = meta["grid"]
         if list(grid.shape) != list(g["shape"]):
             raise InputError(f"grid shape {grid.shape} differs from meta {g['shape']}", path=occ)
-        distance = np.load(d / "distance.npy")
+        dpath = d / "distance.npy"
+        if not dpath.is_file():
+            raise InputError("distance field is missing (re-run the extraction)", path=dpath)
+        distance = np.load(dpath)
+        if distance.shape != grid.shape:
+            raise InputError(f"distance field shape {distance.shape} differs from the grid "
+                             f"{grid.shape}", path=dpath)
         _, nearest = distance_field(grid, g["resolution"])
         obstacles = ObstacleMap(grid=grid, origin=tuple(g["origin"]), resolution=g["resolution"],
                                 distance=distance, nearest=nearest)

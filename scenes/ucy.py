@@ -58,6 +58,7 @@ def build(spec: catalog.SceneSpec, src: Source) -> Scene:
         segs = apply(p2w, ends).reshape(-1, 4)
     extra = {"frame_convention": "vsp frame (0-based video frame); obsmat frame = frame + "
                                  f"{catalog.UCY_OBSMAT_FRAME_OFFSET}",
+             "sampling": "every video frame, linear between vsp control points (in pixels)",
              "n_splines": len(vsp.splines),
              "n_control_points": int(sum(len(s) for s in vsp.splines))}
     if len(vsp.cylinders):

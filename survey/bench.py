@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import os
 import sqlite3
 import subprocess
 import sys
@@ -53,14 +54,18 @@ def participant_answers(study: Study, orders: dict, rng: np.random.Generator) ->
     return out
 
 
-async def _participant(client, study: Study, seed: int, i: int, latencies: list, sent: dict, think_ms: float):
+async def _participant(client, study: Study, seed: int, i: int, latencies: list, sent: dict, think_ms: float,
+                       counts: list):
     rng = np.random.default_rng([seed, i])
     r = await client.post("/api/start", json={"consent": True})
     r.raise_for_status()
     token = r.json()["token"]
     h = {"X-Participant-Token": token}
+    count = [2]  # start + state
+    counts.append(count)
 
     async def post(path, body):
+        count[0] += 1
         r = await client.post(path, json=body, headers=h)
         if r.status_code != 200:
             raise RuntimeError(f"{path} {body} -> {r.status_code} {r.text}")
@@ -99,12 +104,14 @@ async def run_load(base_url: str, study: Study, n: int, *, seed: int = 0, timeou
 
     latencies: list[float] = []
     sent: dict = {}
+    counts: list[list[int]] = []
     limits = httpx.Limits(max_connections=n, max_keepalive_connections=n)
     t0 = time.perf_counter()
     async with httpx.AsyncClient(base_url=base_url, limits=limits, timeout=60.0) as client:
-        await asyncio.wait_for(asyncio.gather(*(_participant(client, study, seed, i, latencies, sent, think_ms)
+        await asyncio.wait_for(asyncio.gather(*(_participant(client, study, seed, i, latencies, sent, think_ms, counts)
                                                 for i in range(n))), timeout_s)
-    return {"latencies": latencies, "sent": sent, "seconds": time.perf_counter() - t0}
+    n_requests = sum(c[0] for c in counts)
+    return {"latencies": latencies, "sent": sent, "seconds": time.perf_counter() - t0, "requests": n_requests}
 
 
 def check_db(db: str | Path, sent: dict) -> dict:
@@ -182,6 +189,9 @@ def main(argv: list[str] | None = None) -> int:
     out = {"what": "survey HTTP API load test on 127.0.0.1: concurrent simulated participants",
            "participants": args.participants, "think_ms": args.think_ms, "videos_per_part": [len(study.part2), len(study.part3)],
            "fabricated_study": fabricated, "seconds": res["seconds"],
+           "requests_per_s": res["requests"] / res["seconds"],
+           # the clients run on the same machine: a busy machine shows up here, not as a server problem
+           "loadavg_1min_after": os.getloadavg()[0], "cpus": os.cpu_count(),
            "answer_latency": summarize(res["latencies"]), "db_check": check,
            "ok": check["lost"] == 0 and check["duplicated"] == 0 and check["altered"] == 0
            and check["completed_participants"] == args.participants}

@@ -37,13 +37,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from analysis.schema import PARTICIPANT_COLUMNS, RESPONSE_COLUMNS, ROBOT_CONDITIONS
 from pipeline.atomic import atomic_dir
 from pipeline.errors import InputError, run_cli
 from pipeline.paths import CONDITIONS, ROBOT_ID
 
-PARTICIPANT_COLUMNS = ("participant_id", "gender", "age", "robotics_experience", "completed")
-RESPONSE_COLUMNS = ("participant_id", "part", "position", "video_id", "condition", "weird",
-                    "weird_agent", "weird_agent_is_robot", "judged_human", "naturalness")
 #: Arrows per video assumed when no ``arrows.csv`` sits beside the key (synthetic keys).
 DEFAULT_N_ARROWS = 8
 _GH_NODES = 40  # Gauss–Hermite nodes for marginalising over the random effects
@@ -148,7 +146,7 @@ def calibrate(model: ResponseModel) -> dict:
         out["human_intercept"][c] = solve_intercept(model.human_rate[c], sd)
         out["naturalness_location"][c] = solve_location(model.naturalness_mean[c], sd,
                                                         model.naturalness_thresholds)
-    for c in ("GT", "VFH"):
+    for c in ROBOT_CONDITIONS:
         q = model.weird_robot_rate[c] / model.weird_rate[c]
         if not 0.0 <= q <= 1.0:
             raise ValueError(f"weird_robot_rate[{c}] exceeds weird_rate[{c}]")
@@ -192,7 +190,7 @@ def _robot_arrow(row, arrows):
     tgt = pd.to_numeric(pd.Series([row["target_agent"]]), errors="coerce").iloc[0]
     tgt = None if pd.isna(tgt) else int(tgt)
     n = max(DEFAULT_N_ARROWS, (tgt or 0) + 1)
-    return (tgt if row["condition"] in ("GT", "VFH") else None), list(range(n))
+    return (tgt if row["condition"] in ROBOT_CONDITIONS else None), list(range(n))
 
 
 def simulate(key: pd.DataFrame, n_participants: int, *, rng: np.random.Generator,
@@ -280,8 +278,10 @@ def simulate(key: pd.DataFrame, n_participants: int, *, rng: np.random.Generator
                 cols = order == j
                 others = [a for a in arrow_ids if a != robot] or arrow_ids
                 choice_other = np.array(others)[(pick[cols] * len(others)).astype(int)]
-                if robot is None:  # HO: any arrow
+                if robot is None:  # HO, or a robot video whose robot has no arrow: any arrow
                     agent[cols] = choice_other
+                    if cond[j] in ROBOT_CONDITIONS:
+                        is_robot[cols] = 0.0  # the robot is not among the arrows
                 else:
                     agent[cols] = np.where(hit[cols], robot, choice_other)
                     is_robot[cols] = hit[cols].astype(float)
@@ -318,9 +318,11 @@ def simulate(key: pd.DataFrame, n_participants: int, *, rng: np.random.Generator
     for col in ("weird", "weird_agent", "weird_agent_is_robot", "judged_human", "naturalness"):
         responses[col] = responses[col].astype("Int64")
 
+    responses = responses[list(RESPONSE_COLUMNS)]
     participants = pd.DataFrame({"participant_id": pids, "gender": gender, "age": age,
                                  "robotics_experience": experience,
-                                 "completed": np.where(completed, "true", "false")})
+                                 "completed": np.where(completed, "true", "false")},
+                                columns=list(PARTICIPANT_COLUMNS))
     metadata = {"synthetic": True, "format_version": 1, "generator": "survey.simulate",
                 "n_completed": int(n_participants), "n_incomplete": int(n_drop),
                 "model": _jsonable(asdict(model)), "calibration": _jsonable(cal),
@@ -355,12 +357,29 @@ def read_key(path: str | Path) -> pd.DataFrame:
 
 
 def read_arrows(key_path: str | Path) -> dict[str, dict[int, int]] | None:
+    """``video_id -> {arrow: agent_id}`` from ``arrows.csv`` beside the key, or None if absent.
+
+    Raises
+    ------
+    InputError
+        A missing column or a non-integer ``arrow`` / ``agent_id`` cell, naming file and line.
+    """
     path = Path(key_path).with_name("arrows.csv")
     if not path.exists():
         return None
-    df = pd.read_csv(path)
-    return {str(v): dict(zip(g["arrow"].astype(int), g["agent_id"].astype(int)))
-            for v, g in df.groupby("video_id")}
+    df = pd.read_csv(path, dtype=str, keep_default_na=False)
+    for col in ("video_id", "arrow", "agent_id"):
+        if col not in df.columns:
+            raise InputError(f"missing column {col!r}", path=path, line=1, field=col)
+    for col in ("arrow", "agent_id"):
+        num = pd.to_numeric(df[col], errors="coerce")
+        bad = num.isna() | (num != num.round())
+        if bad.any():
+            i = int(np.flatnonzero(bad.to_numpy())[0])
+            raise InputError(f"{df[col].iloc[i]!r} is not an integer", path=path, line=i + 2,
+                             field=col)
+        df[col] = num.astype(int)
+    return {str(v): dict(zip(g["arrow"], g["agent_id"])) for v, g in df.groupby("video_id")}
 
 
 def write_panel(panel: SyntheticPanel, out: str | Path) -> None:
@@ -403,8 +422,13 @@ def main(argv: list[str] | None = None) -> int:
     key = read_key(args.key)
     kw = {} if args.incomplete_rate is None else {"incomplete_rate": args.incomplete_rate}
     model = ResponseModel.null(**kw) if args.null else ResponseModel(**kw)
-    panel = simulate(key, args.participants, rng=np.random.default_rng(args.seed), model=model,
-                     arrows=read_arrows(args.key))
+    try:
+        panel = simulate(key, args.participants, rng=np.random.default_rng(args.seed),
+                         model=model, arrows=read_arrows(args.key))
+    except InputError as err:
+        if err.path is not None:
+            raise
+        raise InputError(err.message, path=args.key, field=err.field) from None
     panel.metadata["seed"] = args.seed
     write_panel(panel, args.out)
     return 0

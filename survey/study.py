@@ -32,7 +32,7 @@ VIDEO_EXTS = ("mp4", "webm")
 
 @dataclass(frozen=True)
 class LastFrame:
-    """Arrow positions on a video's last frame (what the participant clicks on)."""
+    """Arrow positions on the frame the participant clicks on (see :func:`click_frame`)."""
 
     width: int
     height: int
@@ -90,15 +90,23 @@ def _fingerprint(study: Study) -> str:
     return hashlib.sha256(blob).hexdigest()
 
 
-def last_frame_positions(video_json: dict) -> tuple[list[int], list[float], list[float]]:
-    """Arrows visible on the last frame and their pixel positions.
+def click_frame(video_json: dict) -> int:
+    """The frame shown frozen for the part-2 click: the last frame on which an arrow is visible.
 
+    Normally the video's last frame; earlier only when every arrow has left before the end.
     An agent entry covers frames ``first_frame .. first_frame + len(x) - 1``.
     """
     last = int(video_json["n_frames"]) - 1
+    ends = [int(a["first_frame"]) + len(a["x"]) - 1 for a in video_json["agents"] if len(a["x"])]
+    return min(last, max(ends)) if ends else last
+
+
+def last_frame_positions(video_json: dict) -> tuple[list[int], list[float], list[float]]:
+    """Arrows visible on the :func:`click_frame` and their pixel positions."""
+    frame = click_frame(video_json)
     arrows, xs, ys = [], [], []
     for a in video_json["agents"]:
-        k = last - int(a["first_frame"])
+        k = frame - int(a["first_frame"])
         if 0 <= k < len(a["x"]):
             arrows.append(int(a["arrow"]))
             xs.append(float(a["x"][k]))
@@ -186,7 +194,7 @@ def load_study(videos_dir: str | Path, *, need_files: bool = True) -> Study:
         except (ValueError, KeyError, TypeError) as err:
             raise InputError(f"malformed per-video JSON: {err}", path=jpath) from None
         if not arrows:
-            raise InputError("no arrow visible on the last frame", path=jpath, field="agents")
+            raise InputError("no arrow in the video", path=jpath, field="agents")
         for a in arrows:
             if (vid, a) not in arrow_agent:
                 raise InputError(f"arrow {a} of {vid} missing from arrows.csv", path=arrows_path, field="arrow")

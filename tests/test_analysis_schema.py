@@ -246,3 +246,10 @@ def test_arrows_csv_cross_checks_weird_agent(tmp_path):
     problems = validate_export(*args)
     assert [(p.row, p.column) for p in problems] == [(i + 2, "weird_agent_is_robot")]
     assert "arrows.csv" in problems[0].message
+
+
+def test_utf8_bom_header_is_accepted(export):
+    """Spreadsheet programs save CSV with a byte-order mark; the first column still counts."""
+    p_csv, r_csv, key_csv = export
+    p_csv.write_bytes(b"\xef\xbb\xbf" + p_csv.read_bytes())
+    assert validate_export(p_csv, r_csv, key_csv) == []

@@ -179,3 +179,21 @@ def test_cli_refuses_invalid_then_excludes_on_request(files, tmp_path, run):
     assert s["sample"]["excluded"] == {"invalid": 1, "incomplete": 3}
     assert s["sample"]["excluded_ids"]["invalid"] == [rows[i]["participant_id"]]
     assert "excluded 1 participant(s): invalid" in res.stderr
+
+
+def test_cli_unanalysable_export_is_one_line_error(files, tmp_path, run):
+    p, r, k = _args(files)
+    res = run("--participants", p, "--responses", r, "--key", k, "--out", tmp_path / "o",
+              "--seed", "1", "--bootstrap", "2", "--bootstrap-size", "1")
+    assert res.returncode == 2
+    errors = [ln for ln in res.stderr.splitlines() if ln.startswith("error:")]
+    assert len(errors) == 1 and "boot_size" in errors[0] and "responses.csv" in errors[0]
+    assert not (tmp_path / "o").exists()
+
+
+def test_stats_json_is_strict_json_when_a_statistic_is_undefined(tmp_path):
+    from analysis.report import json_safe
+
+    s = {"a": float("nan"), "b": [1.0, float("inf")], "c": {"d": np.float64("nan"), "e": 2}}
+    assert json_safe(s) == {"a": None, "b": [1.0, None], "c": {"d": None, "e": 2}}
+    json.dumps(json_safe(s), allow_nan=False)  # would raise on NaN/inf

@@ -198,3 +198,22 @@ def test_zara_destinations_in_track_frames(extracted_build):
     pb = b.pixel_of(np.array(b.meta["destinations"]))
     assert np.allclose(pa, pb, atol=0.5)
     assert np.min(np.abs(pb[:, 0] + 210)) < 5
+
+
+def test_load_scene_damaged_build_is_an_input_error(extracted_build, tmp_path):
+    """A scene folder missing its distance field, or with broken JSON, names the file."""
+    import shutil
+
+    from pipeline.errors import InputError
+
+    shutil.copytree(extracted_build / "scenes" / "hotel", tmp_path / "scenes" / "hotel")
+    (tmp_path / "tracks").mkdir()
+    (tmp_path / "tracks" / "hotel.csv").write_text("frame,time_s,agent_id,x_m,y_m\n")
+    (tmp_path / "scenes" / "hotel" / "distance.npy").unlink()
+    with pytest.raises(InputError) as e:
+        load_scene("hotel", tmp_path)
+    assert e.value.path.endswith("distance.npy")
+    (tmp_path / "scenes" / "hotel" / "meta.json").write_text("{\n  broken")
+    with pytest.raises(InputError) as e:
+        load_scene("hotel", tmp_path)
+    assert e.value.path.endswith("meta.json") and e.value.line == 2

@@ -83,7 +83,18 @@ def test_eth_tracks_pass_through_obsmat(extracted_build):
         j = obs.merge(tracks, on=["frame", "agent_id"], how="left")
         assert j["x_m"].notna().all()
         assert np.abs(j["x_m"] - j["ox"]).max() < 2e-6
-        assert tracks.groupby("agent_id").size().sum() == len(tracks)
+        # halfway between two consecutive samples of an agent: the mean of the two (linear)
+        o = obs.sort_values(["agent_id", "frame"]).reset_index(drop=True)
+        nxt = o.shift(-1)
+        pair = (nxt["agent_id"] == o["agent_id"]) & ((nxt["frame"] - o["frame"]) % 2 == 0)
+        mid = pd.DataFrame({"frame": ((o["frame"] + nxt["frame"]) // 2)[pair].astype(np.int64),
+                            "agent_id": o["agent_id"][pair],
+                            "mx": ((o["ox"] + nxt["ox"]) / 2)[pair],
+                            "my": ((o["oy"] + nxt["oy"]) / 2)[pair]})
+        assert len(mid) > 0.9 * len(obs["agent_id"]) and len(mid) > 1000
+        m = mid.merge(tracks, on=["frame", "agent_id"], how="left")
+        assert m["x_m"].notna().all()
+        assert np.hypot(m["x_m"] - m["mx"], m["y_m"] - m["my"]).max() < 2e-6
     eth = load_scene("eth", extracted_build).tracks
     assert np.allclose(eth["time_s"], eth["frame"] / 15.0)
 

@@ -177,3 +177,19 @@ def test_video_ids_are_opaque_deterministic_and_keyed():
     assert videos.video_id("other key", "part2", "GT", "exp1") != a
     order = videos.arrow_order(a, 9)
     assert sorted(order) == list(range(9)) and np.array_equal(order, videos.arrow_order(a, 9))
+
+
+def test_rgb_to_i420_matches_bt601_with_box_filtered_chroma():
+    from render.encode import rgb_to_i420
+
+    rng = np.random.default_rng(3)
+    f = rng.integers(0, 256, (8, 12, 3)).astype(np.uint8)
+    out = rgb_to_i420(f).astype(float)
+    rgb = f.astype(float)
+    y = 0.257 * rgb[..., 0] + 0.504 * rgb[..., 1] + 0.098 * rgb[..., 2] + 16
+    box = rgb.reshape(4, 2, 6, 2, 3).mean(axis=(1, 3))
+    u = -0.148 * box[..., 0] - 0.291 * box[..., 1] + 0.439 * box[..., 2] + 128
+    v = 0.439 * box[..., 0] - 0.368 * box[..., 1] - 0.071 * box[..., 2] + 128
+    assert np.abs(out[:8] - y).max() <= 1.0
+    assert np.abs(out[8:10].reshape(4, 6) - u).max() <= 1.5
+    assert np.abs(out[10:].reshape(4, 6) - v).max() <= 1.5

@@ -72,7 +72,7 @@ def test_vsp_malformed(mutate, line, field):
 
 
 def _splines():
-    def one(draw_k):
+    def one():
         return st.integers(1, 6).flatmap(lambda k: st.tuples(
             st.lists(st.tuples(st.integers(-370, 370), st.integers(-300, 300)), min_size=k,
                      max_size=k),
@@ -80,7 +80,7 @@ def _splines():
             st.integers(0, 500),
             st.lists(st.floats(-800, 800, allow_nan=False).map(lambda g: round(g, 6)),
                      min_size=k, max_size=k)))
-    return st.lists(one(None), min_size=1, max_size=5).map(lambda blocks: [
+    return st.lists(one(), min_size=1, max_size=5).map(lambda blocks: [
         np.array([[x, y, f0 + int(np.cumsum(gaps)[i]) - gaps[0], g[i]]
                   for i, (x, y) in enumerate(xy)], float) for xy, gaps, f0, g in blocks])
 

@@ -196,3 +196,42 @@ def test_participant_takes_whole_survey(build, tmp_path):
     with open(out / "participants.csv", newline="") as f:
         assert list(csv.DictReader(f))[0] == {"participant_id": "P00001", "gender": "prefer_not_to_say",
                                              "age": "27", "robotics_experience": "4", "completed": "true"}
+
+
+@pytest.mark.browser
+def test_js_click_mapping_matches_server(build, tmp_path):
+    """The plugin's click frame and nearest-arrow rule agree with the server's on random cases."""
+    assert Path(CHROMIUM).is_file(), f"{CHROMIUM} missing: install Debian's chromium (apt-get install -y chromium)"
+    import numpy as np
+    from playwright.sync_api import sync_playwright
+
+    from survey.study import click_frame, last_frame_positions, nearest_arrow
+
+    rng = np.random.default_rng(4)
+    cases = []
+    for _ in range(30):
+        n_frames = int(rng.integers(5, 40))
+        agents = []
+        for a in rng.permutation(8)[: int(rng.integers(1, 8))]:
+            f0 = int(rng.integers(0, n_frames))
+            ln = int(rng.integers(1, n_frames + 5))
+            agents.append({"arrow": int(a), "first_frame": f0, "x": rng.uniform(0, 720, ln).round(2).tolist(),
+                           "y": rng.uniform(0, 576, ln).round(2).tolist(), "heading": [0.0] * ln})
+        vj = {"n_frames": n_frames, "agents": agents}
+        clicks = rng.uniform(0, [720, 576], size=(10, 2)).tolist()
+        arrows, xs, ys = last_frame_positions(vj)
+        cases.append((vj, clicks, click_frame(vj), arrows, [nearest_arrow(arrows, xs, ys, *c) for c in clicks]))
+    study = load_study(build / "videos")
+    store = Store(tmp_path / "j.sqlite", study, seed=1)
+    with running_server(create_app(study, store, build / "survey")) as url, sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        page = browser.new_page()
+        page.goto(url + "/")
+        got = page.evaluate("""(cases) => cases.map(([vj, clicks]) => {
+            const P = jsPsychFrameClick, pos = P.lastFramePositions(vj);
+            return [pos.frame, pos.arrows, clicks.map(([x, y]) => P.nearestArrow(pos, x, y).arrow)];
+        })""", [[c[0], c[1]] for c in cases])
+        browser.close()
+    store.close()
+    for (vj, clicks, frame, arrows, nearest), (jframe, jarrows, jnearest) in zip(cases, got):
+        assert (jframe, jarrows, jnearest) == (frame, arrows, nearest)

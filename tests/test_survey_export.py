@@ -56,6 +56,20 @@ def test_last_frame_positions_uses_visibility_windows():
     assert last_frame_positions(vj) == ([0, 2], [4.0, 8.0], [9.0, 2.0])
 
 
+def test_click_frame_falls_back_when_all_arrows_left():
+    vj = {"n_frames": 10, "agents": [
+        {"arrow": 0, "first_frame": 0, "x": [0, 1, 2, 3], "y": [0, 0, 0, 0]},       # frames 0-3
+        {"arrow": 1, "first_frame": 2, "x": [5, 6, 7, 8, 9], "y": [1, 1, 1, 1, 2]},  # frames 2-6
+    ]}
+    from survey.study import click_frame
+
+    assert click_frame(vj) == 6
+    assert last_frame_positions(vj) == ([1], [9.0], [2.0])
+    vj["agents"][0]["x"] += [4] * 6
+    vj["agents"][0]["y"] += [7] * 6
+    assert click_frame(vj) == 9 and last_frame_positions(vj) == ([0], [4.0], [7.0])
+
+
 def test_load_study_rejects_bad_key(tmp_path, build):
     import shutil
 
@@ -186,6 +200,8 @@ def test_cli_errors_and_help(tmp_path):
     r = subprocess.run(py + ["serve", "--db", str(tmp_path / "d.sqlite"), "--build", str(tmp_path)],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "key.csv" in r.stderr
+    r = subprocess.run(py + ["build", "--build", str(tmp_path / "b")], capture_output=True, text=True)
+    assert r.returncode == 2 and "key.csv" in r.stderr and not (tmp_path / "b" / "survey").exists()
     for cmd in ("build", "serve", "export"):
         assert subprocess.run(py + [cmd, "--help"], capture_output=True).returncode == 0
     assert subprocess.run(py + ["nope"], capture_output=True).returncode == 2

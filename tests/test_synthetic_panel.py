@@ -105,3 +105,47 @@ def test_cli_writes_export_and_rejects_bad_key(key, tmp_path):
                                      str(tmp_path / "out2")], capture_output=True, text=True)
     assert bad.returncode == 2 and "bad.csv" in bad.stderr and "'set'" in bad.stderr
     assert not (tmp_path / "out2").exists()
+
+
+def test_robot_video_without_robot_arrow_still_valid(key, tmp_path):
+    """A GT/VFH video whose robot has no arrow (arrows.csv lists only pedestrians): a weird
+    answer can only point at a pedestrian, so weird_agent_is_robot is 0, never empty."""
+    key.to_csv(tmp_path / "key.csv", index=False)
+    rows = [{"video_id": v, "arrow": a, "agent_id": 10 + a}
+            for v, c in zip(key["video_id"], key["condition"]) if c for a in range(4)]
+    pd.DataFrame(rows).to_csv(tmp_path / "arrows.csv", index=False)
+    from survey.simulate import read_arrows
+
+    panel = simulate(key, 10, rng=np.random.default_rng(0),
+                     model=ResponseModel(incomplete_rate=0), arrows=read_arrows(tmp_path / "key.csv"))
+    r = panel.responses
+    weird_robot_videos = r[(r["weird"] == 1) & r["condition"].isin(["GT", "VFH"])]
+    assert len(weird_robot_videos) > 0 and (weird_robot_videos["weird_agent_is_robot"] == 0).all()
+    write_panel(panel, tmp_path / "p")
+    assert validate_export(tmp_path / "p" / "participants.csv", tmp_path / "p" / "responses.csv",
+                           tmp_path / "key.csv") == []
+
+
+def test_malformed_arrows_csv_names_file_and_line(key, tmp_path):
+    from pipeline.errors import InputError
+    from survey.simulate import read_arrows
+
+    (tmp_path / "arrows.csv").write_text("video_id,arrow,agent_id\nv1,0,3\nv1,one,4\n")
+    with pytest.raises(InputError) as e:
+        read_arrows(tmp_path / "key.csv")
+    assert (e.value.path, e.value.line, e.value.field) == (str(tmp_path / "arrows.csv"), 3, "arrow")
+    (tmp_path / "arrows.csv").write_text("video_id,arrow\nv1,0\n")
+    with pytest.raises(InputError, match="agent_id"):
+        read_arrows(tmp_path / "key.csv")
+
+
+def test_cli_key_without_part_videos_names_the_key(key, tmp_path, capsys):
+    from pipeline.errors import run_cli
+    from survey.simulate import main
+
+    key[key["set"] != "part3"].to_csv(tmp_path / "key.csv", index=False)
+    code = run_cli(main, ["--participants", "5", "--seed", "1", "--key", str(tmp_path / "key.csv"),
+                          "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and f"{tmp_path / 'key.csv'}" in err and "part3" in err
+    assert not (tmp_path / "out").exists()

@@ -74,3 +74,24 @@ def obstacle_violation(points: np.ndarray, obstacles: ObstacleMap | None) -> np.
         return np.zeros(points.shape[0])
     occ = obstacles.occupied(points)
     return occ.reshape(points.shape[0], -1).sum(axis=1).astype(float)
+
+
+def path_obstacle_violation(points: np.ndarray, obstacles: ObstacleMap | None) -> np.ndarray:
+    """Number of blocked pieces of each polyline; ``points`` (S, ..., N, 2) → (S,).
+
+    A sample is blocked when it lies in an obstacle cell; the piece between two samples
+    is blocked unless the distance field certifies it free, i.e. the discs of radius
+    ``distance_to`` around its ends (less the half-cell diagonal) cover it.  So a thin wall
+    between two samples is never stepped over, at the price of also refusing pieces that
+    pass within about half the sample spacing of an obstacle.
+    """
+    if obstacles is None:
+        return np.zeros(points.shape[0])
+    d = obstacles.distance_to(points)
+    d = np.where(np.isfinite(d), d, np.inf) - obstacles.resolution * 0.7072
+    occ = obstacles.occupied(points) | (d <= 0)
+    seg = np.linalg.norm(np.diff(points, axis=-2), axis=-1)
+    dm = np.maximum(d, 0)
+    gap = (dm[..., :-1] + dm[..., 1:]) < seg
+    bad = occ.reshape(points.shape[0], -1).sum(axis=1) + gap.reshape(points.shape[0], -1).sum(axis=1)
+    return bad.astype(float)

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.model.costs import (goal_cost, obstacle_cost, obstacle_violation, smooth_cost,
+from pipeline.model.costs import (goal_cost, obstacle_cost, path_obstacle_violation, smooth_cost,
                                   vital_space_violation_pairs)
 from pipeline.model.kinematics import StrategyTable, rollout, strategy_table, substeps
 from pipeline.model.params import ModelParams
@@ -129,6 +129,11 @@ class _Game:
         self._base: dict[int, np.ndarray] = {}
         self._obs_bad: dict[int, np.ndarray] = {}
         self._vital: dict[int, np.ndarray] = {}
+        self._ranked: dict[tuple[int, bool], np.ndarray] = {}
+        self._path: dict[tuple[int, int], np.ndarray] = {}
+        self._sub: dict[tuple[int, int], np.ndarray] = {}
+        self._beta: dict[int, np.ndarray] = {}
+        self._solution: dict[int, tuple[bytes, tuple[int, bool]]] = {}
         self.k_vital = int(params.vital_substeps)
         T, dt = self.table.horizon, params.dt_s
         ref = np.array([a.position for a in agents]).reshape(n, 2)
@@ -137,6 +142,16 @@ class _Game:
         near = dist <= reach[:, None] + reach[None, :] + params.beta_m + params.culling_margin_m
         np.fill_diagonal(near, False)
         self.neighbours = [np.flatnonzero(near[i]) for i in range(n)]
+        sizes = np.array([len(a.offsets) for a in agents], dtype=int)
+        first = np.concatenate([[0], np.cumsum(sizes)])
+        self.member_slice = [slice(first[j], first[j + 1]) for j in range(n)]
+        self.nb_rows = [np.concatenate([np.arange(first[j], first[j + 1]) for j in nb]).astype(int)
+                        if nb.size else np.zeros(0, dtype=int) for nb in self.neighbours]
+        P = T * int(params.vital_substeps)
+        tau = dt * np.arange(1, P + 1) / int(params.vital_substeps)
+        self._bound2 = [(a.speed * tau + a.radius + params.beta_m) ** 2 for a in agents]
+        self._cur_strat = np.full(n, -1, dtype=int)
+        self._cur_sub = np.zeros((int(first[-1]), P, 2))
         self.inside = np.zeros(n, dtype=bool)
         if self.obstacles is not None:
             for i, a in enumerate(agents):
@@ -146,7 +161,11 @@ class _Game:
         for i in range(n):
             if self.obstacles is not None and not self.inside[i]:
                 pts = self.points(i, np.array([straight]))
-                self.c_obs[i] = obstacle_violation(substeps(pts, params.obstacle_substeps), self.obstacles)[0] > 0
+                self.c_obs[i] = path_obstacle_violation(self._obstacle_samples(pts), self.obstacles)[0] > 0
+
+    def _obstacle_samples(self, pts: np.ndarray) -> np.ndarray:
+        """Start plus ``obstacle_substeps`` points per step: the polylines checked against obstacles."""
+        return np.concatenate([pts[..., :1, :], substeps(pts, self.p.obstacle_substeps)], axis=-2)
 
     # -- arrays of one agent -------------------------------------------------------------
     def points(self, i: int, rows: np.ndarray | slice) -> np.ndarray:
@@ -177,7 +196,7 @@ class _Game:
                 self._obs_bad[i] = np.zeros(self.table.n)
             else:
                 pts = self.points(i, slice(None))
-                self._obs_bad[i] = obstacle_violation(substeps(pts, self.p.obstacle_substeps), self.obstacles)
+                self._obs_bad[i] = path_obstacle_violation(self._obstacle_samples(pts), self.obstacles)
         return self._obs_bad[i]
 
     def vital_points(self, i: int) -> np.ndarray:
@@ -186,7 +205,34 @@ class _Game:
             self._vital[i] = substeps(self.points(i, slice(None)), self.k_vital)
         return self._vital[i]
 
-    def others(self, i: int, paths: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def path(self, j: int, s: int) -> np.ndarray:
+        """(K, T+1, 2) member positions of agent j under strategy s (cached)."""
+        key = (j, int(s))
+        if key not in self._path:
+            self._path[key] = self.points(j, np.array([s]))[0]
+        return self._path[key]
+
+    def sub(self, j: int, s: int) -> np.ndarray:
+        """(K, P, 2) vital-space sample points of agent j under strategy s (cached)."""
+        key = (j, int(s))
+        if key not in self._sub:
+            self._sub[key] = substeps(self.path(j, s), self.k_vital)
+        return self._sub[key]
+
+    def pair_beta(self, i: int) -> np.ndarray:
+        """(K_i, M) β for i's members against its neighbours' members: min(β, 0.99·d(0))."""
+        if i not in self._beta:
+            nb = self.neighbours[i]
+            a = self.agents[i]
+            if nb.size == 0:
+                self._beta[i] = np.zeros((len(a.offsets), 0))
+            else:
+                p0 = np.concatenate([self.agents[j].position + self.agents[j].offsets for j in nb])
+                d0 = np.linalg.norm((a.position + a.offsets)[:, None] - p0[None], axis=-1)
+                self._beta[i] = np.minimum(self.p.beta_m, 0.99 * d0)
+        return self._beta[i]
+
+    def others(self, i: int, strategies: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Neighbours' member sample points that any strategy of i could come within β of.
 
         Returns points (Q, 2), their sample index (Q,) and the per-pair β (K_i, Q).  At
@@ -194,56 +240,109 @@ class _Game:
         position, so points farther than that plus β are dropped (an exact pruning).
         """
         a = self.agents[i]
-        nb = self.neighbours[i]
-        K = len(a.offsets)
-        if nb.size == 0:
-            return np.zeros((0, 2)), np.zeros(0, dtype=int), np.zeros((K, 0))
-        pts = np.concatenate([paths[j] for j in nb], axis=0)            # (M, T+1, 2)
-        own0 = a.position + a.offsets
-        d0 = np.linalg.norm(own0[:, None] - pts[None, :, 0], axis=-1)   # (K, M)
-        beta = np.minimum(self.p.beta_m, 0.99 * d0)
-        sub = substeps(pts, self.k_vital)                               # (M, P, 2)
-        P = sub.shape[1]
-        tau = self.p.dt_s * np.arange(1, P + 1) / self.k_vital
-        bound = a.speed * tau + a.radius + self.p.beta_m
-        close = np.linalg.norm(sub - a.position, axis=-1) <= bound[None]  # (M, P)
+        rows = self.nb_rows[i]
+        if rows.size == 0:
+            return np.zeros((0, 2)), np.zeros(0, dtype=int), np.zeros((len(a.offsets), 0))
+        sub = self.current_sub(strategies)[rows]                                 # (M, P, 2)
+        beta = self.pair_beta(i)
+        rel = sub - a.position
+        close = np.einsum("mpc,mpc->mp", rel, rel) <= self._bound2[i][None]      # (M, P)
         m, s = np.nonzero(close)
         return sub[m, s], s, beta[:, m]
 
-    def violation(self, i: int, paths: list[np.ndarray], rows: slice | np.ndarray = slice(None)) -> np.ndarray:
+    def current_sub(self, strategies: np.ndarray) -> np.ndarray:
+        """Sample points of every member of every agent under ``strategies`` (Ntot, P, 2).
+
+        Kept as one stacked array and updated only where a strategy changed.
+        """
+        strategies = np.asarray(strategies)
+        changed = np.flatnonzero(strategies != self._cur_strat)
+        for j in changed:
+            self._cur_sub[self.member_slice[j]] = self.sub(int(j), int(strategies[j]))
+            self._cur_strat[j] = strategies[j]
+        return self._cur_sub
+
+    def violation(self, i: int, strategies: np.ndarray, rows: slice | np.ndarray = slice(None)) -> np.ndarray:
         """Vital-space violation of i's strategies (all, or ``rows``) against the others' plans."""
-        pts, sample, beta = self.others(i, paths)
-        own = self.vital_points(i) if isinstance(rows, slice) else \
-            substeps(self.points(i, rows), self.k_vital)
+        pts, sample, beta = self.others(i, strategies)
+        if isinstance(rows, slice):
+            own = self.vital_points(i)
+        else:
+            own = np.stack([self.sub(i, r) for r in rows])
         return vital_space_violation_pairs(own, pts, sample, beta)
 
     def evaluate(self, i: int, strategies: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(J, feasible) of all of i's strategies against the others' ``strategies``."""
-        paths = [self.points(j, np.array([s]))[0] for j, s in enumerate(strategies)]
-        va = self.violation(i, paths)
+        va = self.violation(i, np.asarray(strategies))
         return self.base_cost(i), (va == 0) & (self.obstacle_bad(i) == 0)
 
     # -- Algorithm 2 -------------------------------------------------------------------------
-    def check_collision(self, i: int, paths: list[np.ndarray]) -> tuple[bool, bool]:
+    def check_collision(self, i: int, strategies: np.ndarray) -> tuple[bool, bool]:
         """CheckCollision: does i's straight plan break a vital space / meet an obstacle?"""
-        c_agents = self.violation(i, paths, np.array([self.table.straight]))[0] > 0
-        return bool(c_agents), bool(self.c_obs[i])
+        pts, sample, beta = self.others(i, strategies)
+        own = self.sub(i, self.table.straight)[:, sample]                     # (K, Q, 2)
+        d2 = np.einsum("kqc,kqc->kq", own - pts[None], own - pts[None])
+        return bool((d2 < beta * beta).any()), bool(self.c_obs[i])
 
-    def compute_solution(self, i: int, paths: list[np.ndarray]) -> tuple[int, bool]:
-        """ComputeSolution → (strategy row, fallback?)."""
-        c_agents, c_obs = self.check_collision(i, paths)
+    def ranked(self, i: int, with_decelerate: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """i's obstacle-free candidate strategies by increasing J, with their sample x, y (cached)."""
+        key = (i, with_decelerate)
+        if key not in self._ranked:
+            J = self.base_cost(i)
+            cand = (np.ones(self.table.n, dtype=bool) if with_decelerate else ~self.table.is_decelerate)
+            rows = np.flatnonzero(cand & (self.obstacle_bad(i) == 0))
+            rows = rows[np.argsort(J[rows], kind="stable")]
+            vp = self.vital_points(i)[rows]
+            self._ranked[key] = (rows, np.ascontiguousarray(vp[..., 0], dtype=np.float32),
+                                 np.ascontiguousarray(vp[..., 1], dtype=np.float32))
+        return self._ranked[key]
+
+    def compute_solution(self, i: int, strategies: np.ndarray) -> tuple[int, bool]:
+        """ComputeSolution → (strategy row, fallback?).
+
+        The best feasible strategy is the first feasible one in order of increasing J, so
+        the vital-space check runs on growing chunks of that order and stops early; the
+        result is the same as checking all strategies.
+        """
+        key = strategies[self.neighbours[i]].tobytes()
+        hit = self._solution.get(i)
+        if hit is not None and hit[0] == key:  # nobody i can meet changed: same answer
+            return hit[1]
+        out = self._compute_solution(i, strategies)
+        self._solution[i] = (key, out)
+        return out
+
+    def _compute_solution(self, i: int, strategies: np.ndarray) -> tuple[int, bool]:
+        c_agents, c_obs = self.check_collision(i, strategies)
         tab = self.table
         if not (c_agents or c_obs or self.agents[i].is_robot):
             return tab.straight, False
+        ranked, rx, ry = self.ranked(i, c_agents)
+        pts, sample, beta = self.others(i, strategies)
+        px, py = pts[:, 0].astype(np.float32), pts[:, 1].astype(np.float32)
+        beta2 = (beta * beta).astype(np.float32)[None]
+        start, chunk = 0, 64
+        while start < ranked.size:
+            sl = slice(start, start + chunk)
+            # squared distances in float32: only "is anybody inside β" is needed here
+            dx = rx[sl][:, :, sample] - px
+            dy = ry[sl][:, :, sample] - py
+            bad = ((dx * dx + dy * dy) < beta2).any(axis=(1, 2))
+            ok = np.flatnonzero(~bad)
+            if ok.size:
+                return int(ranked[start + ok[0]]), False
+            start += chunk
+            chunk *= 4
         J = self.base_cost(i)
         ob = self.obstacle_bad(i)
-        va = self.violation(i, paths)
         cand = np.ones(tab.n, dtype=bool) if c_agents else ~tab.is_decelerate
-        feasible = cand & (va == 0) & (ob == 0)
-        if feasible.any():
-            return int(np.argmin(np.where(feasible, J, np.inf))), False
         rows = np.flatnonzero(cand)
-        order = np.lexsort((J[rows], va[rows], ob[rows]))
+        vp = self.vital_points(i)[rows][:, :, sample].astype(np.float32)
+        diff = vp - pts.astype(np.float32)[None, None]
+        d = np.sqrt(np.einsum("skqc,skqc->skq", diff, diff))
+        va = np.maximum(beta.astype(np.float32)[None] - d, 0).sum(axis=(1, 2)).astype(float)
+        va = np.round(va, 5)  # float32 noise must not decide between equal violations
+        order = np.lexsort((J[rows], va, ob[rows]))
         return int(rows[order[0]]), True
 
 
@@ -253,36 +352,45 @@ def first_estimation(agents: list[Agent], table: StrategyTable) -> np.ndarray:
 
 
 def _sweep_until_stable(game: _Game, order: np.ndarray, max_iterations: int):
-    """Sequential best response over ``order`` from the first estimate (Algorithm 3)."""
+    """Sequential best response over ``order`` from the first estimate (Algorithm 3).
+
+    Agents not in ``order`` keep their first estimate (callers pass whole interaction
+    components, so those agents cannot constrain anyone in ``order``).
+    """
     tab = game.table
     n = len(game.agents)
     strategies = first_estimation(game.agents, tab)
-    paths = [game.points(i, np.array([tab.straight]))[0] for i in range(n)]
     fallback = np.zeros(n, dtype=bool)
     converged = False
     sweeps = 0
     for sweeps in range(1, int(max_iterations) + 1):
         changed = False
         for i in order:
-            s, fb = game.compute_solution(i, paths)
+            s, fb = game.compute_solution(int(i), strategies)
             fallback[i] = fb
             if s != strategies[i]:
                 strategies[i] = s
-                paths[i] = game.points(i, np.array([s]))[0]
                 changed = True
         if not changed:
             converged = True
             break
-    return strategies, paths, fallback, converged, sweeps
+    return strategies, fallback, converged, sweeps
 
 
-def _result(game: _Game, strategies, paths, c_agents, fallback, converged, sweeps) -> GameResult:
+def _result(game: _Game, strategies, c_agents, fallback, converged, sweeps) -> GameResult:
     tab = game.table
     n = len(game.agents)
+    strategies = np.asarray(strategies, int)
+    paths = [game.path(i, s) for i, s in enumerate(strategies)]
     costs = np.array([game.base_cost(i)[s] for i, s in enumerate(strategies)]) if n else np.zeros(0)
-    return GameResult(game.agents, tab, np.asarray(strategies, int), paths, costs, c_agents,
+    return GameResult(game.agents, tab, strategies, paths, costs, c_agents,
                       game.c_obs.copy(), tab.is_decelerate[strategies] if n else np.zeros(0, bool),
                       fallback, converged, sweeps, game)
+
+
+def _first_collisions(game: _Game) -> np.ndarray:
+    s0 = first_estimation(game.agents, game.table)
+    return np.array([game.check_collision(i, s0)[0] for i in range(len(game.agents))], dtype=bool)
 
 
 def play(agents: list[Agent], params: ModelParams, obstacles: ObstacleMap | None = None, *,
@@ -296,10 +404,9 @@ def play(agents: list[Agent], params: ModelParams, obstacles: ObstacleMap | None
     game = _Game(list(agents), params, obstacles)
     n = len(agents)
     order = np.arange(n) if order is None else np.asarray(order, int)
-    paths0 = [game.points(i, np.array([game.table.straight]))[0] for i in range(n)]
-    c_agents = np.array([game.check_collision(i, paths0)[0] for i in range(n)], dtype=bool)
-    strategies, paths, fallback, converged, sweeps = _sweep_until_stable(game, order, params.max_iterations)
-    return _result(game, strategies, paths, c_agents, fallback, converged, sweeps)
+    c_agents = _first_collisions(game)
+    strategies, fallback, converged, sweeps = _sweep_until_stable(game, order, params.max_iterations)
+    return _result(game, strategies, c_agents, fallback, converged, sweeps)
 
 
 def solve_perspective(agents: list[Agent], params: ModelParams,
@@ -319,29 +426,26 @@ def solve_perspective(agents: list[Agent], params: ModelParams,
     game = _Game(list(agents), params, obstacles)
     tab = game.table
     n = len(agents)
-    paths0 = [game.points(i, np.array([tab.straight]))[0] for i in range(n)]
-    c_agents = np.array([game.check_collision(i, paths0)[0] for i in range(n)], dtype=bool)
-    strategies = first_estimation(agents, tab)
+    s0 = first_estimation(agents, tab)
+    c_agents = _first_collisions(game)
+    strategies = s0.copy()
     fallback = np.zeros(n, dtype=bool)
     converged, iterations = True, 1
     comp = _components(game.neighbours)
     for i in range(n):
         if not c_agents[i]:
-            s, fb = game.compute_solution(i, paths0)
+            s, fb = game.compute_solution(i, s0)
         else:
             members = comp[i]
             k = int(np.flatnonzero(members == i)[0])
-            sub_order = np.concatenate([members[k:], members[:k]])
-            sub = _SubGame(game, members)
-            st, _, fbs, conv, sw = _sweep_until_stable(sub, np.searchsorted(members, sub_order),
-                                                       params.max_iterations)
-            s, fb = int(st[k]), bool(fbs[k])
+            st, fbs, conv, sw = _sweep_until_stable(game, np.concatenate([members[k:], members[:k]]),
+                                                    params.max_iterations)
+            s, fb = int(st[i]), bool(fbs[i])
             converged &= conv
             iterations = max(iterations, sw)
         strategies[i] = s
         fallback[i] = fb
-    paths = [game.points(i, np.array([s]))[0] for i, s in enumerate(strategies)]
-    return _result(game, strategies, paths, c_agents, fallback, converged, iterations)
+    return _result(game, strategies, c_agents, fallback, converged, iterations)
 
 
 def _components(neighbours: list[np.ndarray]) -> list[np.ndarray]:
@@ -363,23 +467,3 @@ def _components(neighbours: list[np.ndarray]) -> list[np.ndarray]:
                     stack.append(int(j))
         comps.append(np.array(sorted(comp)))
     return [comps[label[i]] for i in range(n)]
-
-
-class _SubGame:
-    """A view of a :class:`_Game` restricted to some agents (shares the cached arrays)."""
-
-    def __init__(self, game: _Game, members: np.ndarray):
-        self.g = game
-        self.members = members
-        self.agents = [game.agents[m] for m in members]
-        self.table = game.table
-        self._local = {int(m): k for k, m in enumerate(members)}
-
-    def points(self, k, rows):
-        return self.g.points(int(self.members[k]), rows)
-
-    def compute_solution(self, k, paths):
-        full = [None] * len(self.g.agents)
-        for kk, m in enumerate(self.members):
-            full[m] = paths[kk]
-        return self.g.compute_solution(int(self.members[k]), full)

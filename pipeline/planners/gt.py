@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pipeline.model.costs import path_obstacle_violation
 from pipeline.model.game import Agent, pedestrian_agent, play, robot_agent
 from pipeline.model.groups import recognise_groups
 from pipeline.model.kinematics import straight_line, substeps
@@ -146,6 +147,7 @@ def _keeps_vital_space(path: np.ndarray, pos: np.ndarray, others: list[np.ndarra
 
 
 def _hits_obstacle(path: np.ndarray, obstacles, k: int) -> bool:
-    if obstacles is None:
+    if obstacles is None or not obstacles.grid.any():
         return False
-    return bool(obstacles.occupied(substeps(path[None], k)).any())
+    pts = np.concatenate([path[:1], substeps(path[None], k)[0]])[None]
+    return bool(path_obstacle_violation(pts, obstacles)[0] > 0)

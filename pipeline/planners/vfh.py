@@ -13,6 +13,9 @@ them behind the :class:`~pipeline.planners.base.Planner` interface:
 4. :func:`candidate_directions` (narrow / wide valleys, ``s_max``) and :func:`select_direction`
    (cost ``μ1·Δ(c, target) + μ2·Δ(c, heading) + μ3·Δ(c, previous)``).
 
+One documented deviation (``ignore_beyond_goal``, :func:`beyond_goal`): cells farther than
+the goal are left out, so a goal just in front of a wall (the scenes' exits) stays reachable.
+
 Angles are radians in the world frame; sector ``k`` is centred on direction ``k·α``.
 Parameters (with the reason for each value) are in ``scenes/vfh.json``.
 """

@@ -2,7 +2,8 @@
  * jsPsych plugin "frame-click": the participant points at an arrow on a video's last frame.
  *
  * The last frame is shown frozen (drawn from the video into a canvas; if the browser cannot
- * seek, the arrows are drawn from their recorded positions instead).  A click selects the
+ * seek, the arrows are drawn from their recorded positions instead).  Should every arrow have
+ * left before the end, the last frame that still shows arrows is used (survey/study.py:click_frame).  A click selects the
  * nearest visible arrow (squared pixel distance, ties to the lowest index: the same rule the
  * server re-checks, survey/study.py:nearest_arrow), a ring marks it, another click changes it,
  * and "Confirm" ends the trial.
@@ -39,12 +40,19 @@ var jsPsychFrameClick = (function (jspsych) {
     },
   };
 
-  /** Arrows visible on the last frame: {arrows, x, y, heading}. */
+  /** The frame shown frozen: the last one on which an arrow is visible (normally the video's last). */
+  function clickFrame(vj) {
+    let end = -1;
+    for (const a of vj.agents) if (a.x.length) end = Math.max(end, a.first_frame + a.x.length - 1);
+    return end < 0 ? vj.n_frames - 1 : Math.min(vj.n_frames - 1, end);
+  }
+
+  /** Arrows visible on the click frame: {frame, arrows, x, y, heading}. */
   function lastFramePositions(vj) {
-    const last = vj.n_frames - 1;
-    const out = { arrows: [], x: [], y: [], heading: [] };
+    const frame = clickFrame(vj);
+    const out = { frame: frame, arrows: [], x: [], y: [], heading: [] };
     for (const a of vj.agents) {
-      const k = last - a.first_frame;
+      const k = frame - a.first_frame;
       if (k >= 0 && k < a.x.length) {
         out.arrows.push(a.arrow);
         out.x.push(a.x[k]);
@@ -142,7 +150,9 @@ var jsPsychFrameClick = (function (jspsych) {
       }
       let seeked = false;
       video.addEventListener("loadedmetadata", () => {
-        video.currentTime = Math.max(0, video.duration - 0.5 / vj.fps);
+        // the middle of the click frame, never past the end of the file
+        const t = (pos.frame + 0.5) / vj.fps;
+        video.currentTime = Math.max(0, Math.min(t, video.duration - 0.5 / vj.fps));
       });
       video.addEventListener("seeked", () => {
         if (seeked) return;

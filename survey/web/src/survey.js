@@ -209,7 +209,7 @@
     if (weird) {
       const vj = await api("GET", "videos/" + encodeURIComponent(t.video_id) + ".json");
       const [c] = await run([{ type: jsPsychFrameClick, stimulus: stim("part2", t.video_id), video_json: vj,
-        prompt: "<p>This is the last frame. Click the arrow that moved in a weird way. " +
+        prompt: "<p>Here is the end of the video, frozen. Click the arrow that moved in a weird way. " +
                 "You can click again to change your choice.</p>" }]);
       Object.assign(body, { weird_agent: c.arrow, click_x: c.click_x, click_y: c.click_y });
     }

@@ -1,0 +1,172 @@
+"""``python -m pipeline.bench_planner --build BUILD``: GT replanning latency → BUILD/bench/planner.json.
+
+Measures one :meth:`GTPlanner.plan` call (wall and CPU time) versus the number N of
+pedestrians near the robot, N ∈ {2, 5, 10, 20, 50, 100}:
+
+* **synthetic crossing flows** — N walkers in a disc of radius ``DISC_RADIUS_M`` around the
+  robot, half walking east and half north (two crossing streams, ±15° heading noise,
+  0.8–1.5 m/s), at least ``MIN_SPACING_M`` apart; the robot crosses diagonally;
+* **real scenes** — frames of the ETH/UCY benchmark files with at least N pedestrians
+  (positions and last-step velocities as recorded), the robot placed at the N-th
+  pedestrian's crowd centre heading to a point 10 m away; the N pedestrians closest to it
+  are observed;
+* **a whole GT run** — the robot crossing a synthetic flow of 20 walkers for 30 s of
+  simulated time at 2 Hz: real-time factor = simulated time / wall time.
+
+The machine is shared, so CPU time (``time.process_time``, one thread) is reported beside
+wall time; targets: p50 ≤ 50 ms at N = 20 and ≤ 250 ms at N = 100.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+
+import numpy as np
+
+from pipeline.atomic import write_text
+from pipeline.paths import build_dir
+from pipeline.planners.base import Observation
+from pipeline.planners.gt import GTPlanner
+
+NS = (2, 5, 10, 20, 50, 100)
+DISC_RADIUS_M = 10.0
+MIN_SPACING_M = 0.8
+SEED = 20240601
+
+
+def crossing_flow(n: int, rng: np.random.Generator, radius: float = DISC_RADIUS_M,
+                  spacing: float = MIN_SPACING_M) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (n, 2) and velocities (n, 2) of two crossing streams in a disc around the origin."""
+    pts: list[np.ndarray] = []
+    while len(pts) < n:
+        cand = rng.uniform(-radius, radius, 2)
+        if np.linalg.norm(cand) > radius or np.linalg.norm(cand) < 1.5:
+            continue
+        if pts and np.min(np.linalg.norm(np.array(pts) - cand, axis=1)) < spacing:
+            continue
+        pts.append(cand)
+    p = np.array(pts)
+    heading = np.where(np.arange(n) % 2 == 0, 0.0, np.pi / 2) + rng.uniform(-np.pi / 12, np.pi / 12, n)
+    speed = rng.uniform(0.8, 1.5, n)
+    return p, speed[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
+
+
+def _time_plan(planner: GTPlanner, obs: Observation) -> tuple[float, float, dict]:
+    w0, c0 = time.perf_counter(), time.process_time()
+    cmd = planner.plan(obs)
+    return time.perf_counter() - w0, time.process_time() - c0, cmd.debug
+
+
+def _summary(wall: list[float], cpu: list[float], debug: list[dict]) -> dict:
+    ms = lambda a, q: round(float(np.percentile(np.asarray(a) * 1e3, q)), 2)
+    return {"repeats": len(wall), "wall_p50_ms": ms(wall, 50), "wall_p95_ms": ms(wall, 95),
+            "cpu_p50_ms": ms(cpu, 50), "cpu_p95_ms": ms(cpu, 95),
+            "converged_fraction": round(float(np.mean([d.get("converged", True) for d in debug])), 3),
+            "mean_iterations": round(float(np.mean([d.get("iterations", 0) for d in debug])), 2),
+            "mean_agents_in_game": round(float(np.mean([d.get("n_agents_in_game", 1) for d in debug])), 1)}
+
+
+def bench_synthetic(repeats: int, rng: np.random.Generator) -> dict:
+    planner = GTPlanner()
+    out = {}
+    for n in NS:
+        wall, cpu, dbg = [], [], []
+        for _ in range(repeats):
+            p, v = crossing_flow(n, rng)
+            planner.reset(start=np.array([-7.0, -7.0]), goal=np.array([7.0, 7.0]), speed=1.0, rng=rng)
+            obs = Observation(0.0, np.zeros(2), np.pi / 4, np.array([7.0, 7.0]), np.arange(1, n + 1), p, v, None)
+            w, c, d = _time_plan(planner, obs)
+            wall.append(w); cpu.append(c); dbg.append(d)
+        out[str(n)] = _summary(wall, cpu, dbg)
+        print(f"synthetic N={n}: {out[str(n)]}", file=sys.stderr)
+    return out
+
+
+def bench_real(repeats: int, rng: np.random.Generator) -> dict:
+    from scenes.benchmark import STEP_S, load_benchmark
+    files = [bf for s in ("univ", "zara2", "eth", "hotel", "zara1") for bf in load_benchmark(s)]
+    planner = GTPlanner()
+    out = {}
+    for n in NS:
+        wall, cpu, dbg = [], [], []
+        frames = [(bf, f) for bf in files for f in range(1, len(bf.frames))
+                  if (~np.isnan(bf.xy[f, :, 0]) & ~np.isnan(bf.xy[f - 1, :, 0])).sum() >= n]
+        if not frames:
+            out[str(n)] = {"repeats": 0, "note": "no benchmark frame has this many pedestrians"}
+            continue
+        for k in rng.choice(len(frames), size=min(repeats, len(frames)), replace=False):
+            bf, f = frames[int(k)]
+            ok = ~np.isnan(bf.xy[f, :, 0]) & ~np.isnan(bf.xy[f - 1, :, 0])
+            p = bf.xy[f, ok]
+            v = (bf.xy[f, ok] - bf.xy[f - 1, ok]) / STEP_S
+            centre = np.median(p, axis=0) + rng.normal(0, 0.5, 2)
+            idx = np.argsort(np.linalg.norm(p - centre, axis=1))[:n]
+            ang = rng.uniform(-np.pi, np.pi)
+            goal = centre + 10.0 * np.array([np.cos(ang), np.sin(ang)])
+            planner.reset(start=centre, goal=goal, speed=1.0, rng=rng)
+            obs = Observation(0.0, centre, ang, goal, bf.ped_ids[ok][idx], p[idx], v[idx], None)
+            w, c, d = _time_plan(planner, obs)
+            wall.append(w); cpu.append(c); dbg.append(d)
+        out[str(n)] = _summary(wall, cpu, dbg)
+        print(f"real N={n}: {out[str(n)]}", file=sys.stderr)
+    return out
+
+
+def bench_run(rng: np.random.Generator, n: int = 20, duration_s: float = 30.0) -> dict:
+    """A whole closed-loop GT run against a straight-walking synthetic flow."""
+    p, v = crossing_flow(n, rng)
+    planner = GTPlanner()
+    start, goal = np.array([-7.0, -7.0]), np.array([7.0, 7.0])
+    planner.reset(start=start, goal=goal, speed=1.0, rng=rng)
+    pos, heading, t, period = start.copy(), np.pi / 4, 0.0, 0.5
+    w0, c0 = time.perf_counter(), time.process_time()
+    steps = 0
+    while t < duration_s:
+        cmd = planner.plan(Observation(t, pos.copy(), heading, goal, np.arange(1, n + 1), p, v, None))
+        steps += 1
+        if cmd.debug.get("arrived"):
+            break
+        if np.linalg.norm(cmd.velocity) > 0:
+            heading = float(np.arctan2(cmd.velocity[1], cmd.velocity[0]))
+        pos = pos + cmd.velocity * period
+        p = p + v * period
+        t += period
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    return {"pedestrians": n, "simulated_s": t, "control_cycles": steps, "wall_s": round(wall, 3),
+            "cpu_s": round(cpu, 3), "real_time_factor_wall": round(t / wall, 1) if wall else None,
+            "real_time_factor_cpu": round(t / cpu, 1) if cpu else None,
+            "reached_goal": bool(np.linalg.norm(pos - goal) <= 0.3 + 1e-9)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m pipeline.bench_planner", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--build", default=None, help="build folder (default: build/)")
+    parser.add_argument("--repeats", type=int, default=20, help="plan() calls per N (default 20)")
+    parser.add_argument("--seed", type=int, default=SEED, help="seed of the scenario generator")
+    args = parser.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    result = {
+        "benchmark": "GT planner replanning latency",
+        "machine": {"python": platform.python_version(), "cpu_count": os.cpu_count(),
+                    "load_average_1min": os.getloadavg()[0], "numpy": np.__version__},
+        "targets_ms": {"p50_at_N20": 50, "p50_at_N100": 250},
+        "synthetic_crossing": bench_synthetic(args.repeats, rng),
+        "real_scenes": bench_real(args.repeats, rng),
+        "gt_run": bench_run(rng),
+    }
+    s = result["synthetic_crossing"]
+    result["targets_met_cpu"] = {"N20": s["20"]["cpu_p50_ms"] <= 50, "N100": s["100"]["cpu_p50_ms"] <= 250}
+    dest = build_dir(args.build) / "bench" / "planner.json"
+    write_text(dest, json.dumps(result, indent=2) + "\n")
+    print(dest)
+    return 0
+
+
+if __name__ == "__main__":
+    from pipeline.errors import run_cli
+    sys.exit(run_cli(main, sys.argv[1:]))

@@ -1,0 +1,110 @@
+"""The committed experiment config, its selection procedure, and rejection of bad configs."""
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline import experiments as X
+from pipeline.errors import InputError, run_cli
+
+
+def test_committed_config_has_seven_ids_one_per_line():
+    text = X.CONFIG_PATH.read_text()
+    # what the Makefile's sed extracts
+    ids = re.findall(r'.*"id": *"([^"]*)".*', text)
+    assert ids == [f"exp{i}" for i in range(1, 8)]
+    lines = [ln for ln in text.splitlines() if '"id"' in ln]
+    assert len(lines) == 7
+    exps = X.load_experiments()
+    assert [e.id for e in exps] == ids
+    assert all(e.duration_s == pytest.approx(15.0) for e in exps)
+    assert all(e.line == text.splitlines().index(ln) + 1 for e, ln in zip(exps, lines))
+    people = [e.info["n_people"] for e in exps]
+    assert len(set(people)) >= 5                       # they differ in the number of people
+    assert len({e.info["pattern"] for e in exps}) >= 3  # and in motion pattern
+
+
+def test_committed_config_is_what_the_procedure_selects(extracted_build):
+    import scenes
+
+    ids = tuple(json.loads(X.CONFIG_PATH.read_text())["procedure"]["scenes"])
+    frames = []
+    for s in ids:
+        sc = scenes.load_scene(s, build=extracted_build)
+        frames.append(X.candidates(s, sc.tracks, sc.fps, sc.obstacles))
+    cands = pd.concat(frames, ignore_index=True)
+    sel = X.select_experiments(cands, scenes=ids)
+    counts = {s: int((cands["scene"] == s).sum()) for s in ids}
+    assert X.format_config(sel, ids, counts) == X.CONFIG_PATH.read_text()
+    pairs = X.load_and_validate(X.CONFIG_PATH, extracted_build)
+    for exp, sc in pairs:
+        tr = sc.tracks[sc.tracks.agent_id == exp.target]
+        f0, f1 = exp.frames(sc.fps)
+        # the selected pedestrian enters and leaves inside its window, with the slack left
+        assert tr.frame.min() >= f0 and tr.frame.max() <= f1 - X.SLACK_S * sc.fps + 1
+
+
+def test_window_features_hand_built():
+    def walk(agent, p0, v, f0=0, f1=100):
+        f = np.arange(f0, f1)
+        return pd.DataFrame({"frame": f, "time_s": f / 25, "agent_id": agent,
+                             "x_m": p0[0] + v[0] * f / 25, "y_m": p0[1] + v[1] * f / 25})
+    tr = pd.concat([walk(1, (0, 0), (1, 0)),        # the target, heading +x
+                    walk(2, (0, 1.0), (1, 0)),      # same way, 1 m beside it: an interaction
+                    walk(3, (10, 5), (-1, 0)),      # opposite
+                    walk(4, (5, -8), (0, 1)),       # crossing, never within 2 m
+                    walk(5, (3, 3), (0, 0))])       # standing
+    s = X.track_summary(tr)
+    f = X.window_features(tr, s, 1, 0.0, 4.0)
+    assert f["n_people"] == 5
+    assert (f["frac_same"], f["frac_opposite"], f["frac_crossing"], f["frac_standing"]) == \
+        (0.25, 0.25, 0.25, 0.25)
+    assert f["n_interactions"] == 1
+    assert X.pattern_label(f) == "mixed"
+    assert s.loc[1, "speed"] == pytest.approx(1.0) and s.loc[1, "displacement"] == pytest.approx(99 / 25)
+
+
+def _write(tmp_path, **fields):
+    base = {"id": "bad1", "scene": "zara01", "start_s": 319.28, "duration_s": 15.0, "target": 137}
+    base.update(fields)
+    p = tmp_path / "experiments.json"
+    p.write_text('{\n  "experiments": [\n    ' + json.dumps(base) + "\n  ]\n}\n")
+    return p
+
+
+@pytest.mark.parametrize("fields, field, words", [
+    ({"scene": "atlantis"}, "scene", "unknown scene 'atlantis'"),
+    ({"start_s": 9000.0}, "duration_s", "outside the recording"),
+    ({"duration_s": 1e5}, "duration_s", "outside the recording"),
+    ({"target": 99999}, "target", "pedestrian 99999 does not exist"),
+    ({"target": 5}, "target", "not present"),            # zara01 agent 5 is long gone by 319 s
+    ({"target": "x"}, "target", "bad value"),
+    ({"mode": "teleport"}, "mode", "bad value"),
+])
+def test_bad_config_is_rejected_before_anything_runs(tmp_path, extracted_build, capsys,
+                                                     fields, field, words):
+    cfg = _write(tmp_path, **fields)
+    with pytest.raises(InputError) as ei:
+        X.load_and_validate(cfg, extracted_build)
+    assert ei.value.field == field and ei.value.line == 3 and words in str(ei.value)
+    # through the CLI: exit 2, one line naming file, line and field, no run folder
+    from pipeline import simulate
+
+    build = tmp_path / "build"
+    assert run_cli(simulate.main, ["--run", "GT/bad1", "--build", str(extracted_build),
+                                   "--config", str(cfg)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: {cfg}:line 3 (field '{field}')")
+    assert not (extracted_build / "runs" / "GT" / "bad1").exists() and not build.exists()
+
+
+def test_malformed_json_names_the_line(tmp_path):
+    p = tmp_path / "e.json"
+    p.write_text('{\n  "experiments": [\n    {"id": "a",}\n  ]\n}\n')
+    with pytest.raises(InputError, match="invalid JSON") as ei:
+        X.load_experiments(p)
+    assert ei.value.line == 3

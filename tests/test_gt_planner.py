@@ -1,0 +1,120 @@
+"""The GT robot planner behind the Planner interface."""
+import numpy as np
+import pytest
+
+from pipeline.model.params import load_params
+from pipeline.planners import Planner, get_planner
+from pipeline.planners.base import Observation
+from pipeline.planners.gt import GTPlanner
+from scenes.obstacles import obstacle_map
+
+P = load_params()
+KEYS = {"plan", "predictions", "groups", "collision_agents", "collision_obstacles", "converged", "iterations"}
+
+
+def obs(t, pos, heading, goal, ids=(), p=None, v=None, obstacles=None):
+    n = len(ids)
+    return Observation(t, np.asarray(pos, float), float(heading), np.asarray(goal, float),
+                       np.asarray(ids, dtype=int),
+                       np.zeros((0, 2)) if p is None else np.asarray(p, float).reshape(n, 2),
+                       np.zeros((0, 2)) if v is None else np.asarray(v, float).reshape(n, 2), obstacles)
+
+
+def drive(planners, starts, goals, speed=1.0, steps=60, obstacles=None, period=0.5):
+    """Closed loop: several planner-driven agents that see each other as pedestrians."""
+    pos = [np.asarray(s, float) for s in starts]
+    vel = [np.zeros(2) for _ in starts]
+    head = [float(np.arctan2(*(np.asarray(g) - np.asarray(s))[::-1])) for s, g in zip(starts, goals)]
+    for pl, s, g in zip(planners, starts, goals):
+        pl.reset(start=np.asarray(s, float), goal=np.asarray(g, float), speed=speed, rng=np.random.default_rng(0))
+    track = [[p.copy()] for p in pos]
+    done = [False] * len(planners)
+    for k in range(steps):
+        cmds = []
+        for i, pl in enumerate(planners):
+            others = [j for j in range(len(planners)) if j != i]
+            cmds.append(pl.plan(obs(k * period, pos[i], head[i], goals[i], [100 + j for j in others],
+                                    [pos[j] for j in others], [vel[j] for j in others], obstacles)))
+        for i, c in enumerate(cmds):
+            vel[i] = c.velocity
+            if np.linalg.norm(c.velocity) > 0:
+                head[i] = float(np.arctan2(c.velocity[1], c.velocity[0]))
+            pos[i] = pos[i] + c.velocity * period
+            track[i].append(pos[i].copy())
+            done[i] = done[i] or bool(c.debug.get("arrived"))
+        if all(done):
+            break
+    return [np.array(t) for t in track], cmds
+
+
+def test_constructible_without_arguments_and_registered():
+    pl = get_planner("GT")
+    assert isinstance(pl, GTPlanner) and isinstance(pl, Planner) and pl.name == "GT"
+
+
+def test_free_space_reaches_goal_and_stops():
+    pl = GTPlanner()
+    (track,), (cmd,) = drive([pl], [[0.0, 0.0]], [[6.0, 2.0]])
+    assert np.linalg.norm(track[-1] - [6.0, 2.0]) <= P.goal_tolerance_m
+    assert np.allclose(cmd.velocity, 0) and cmd.debug["arrived"]
+    speeds = np.linalg.norm(np.diff(track, axis=0), axis=1) / 0.5
+    assert speeds.max() <= 1.0 + 1e-9
+    assert len(track) < 20          # 6.3 m at 1 m/s ≈ 13 cycles, no circling round the goal
+
+
+def test_two_planners_head_on_both_deviate_keep_beta_and_arrive():
+    a, b = GTPlanner(), GTPlanner()
+    tracks, _ = drive([a, b], [[0.0, 0.0], [10.0, 0.05]], [[10.0, 0.0], [0.0, 0.05]], steps=50)
+    for tr, g in zip(tracks, ([10.0, 0.0], [0.0, 0.05])):
+        assert np.linalg.norm(tr[-1] - g) <= P.goal_tolerance_m
+    n = min(len(tracks[0]), len(tracks[1]))
+    # positions at the control instants, and linear motion between them
+    fine = [np.concatenate([t[:n - 1, None] + (t[1:n, None] - t[:n - 1, None]) * w
+                            for w in np.linspace(0, 1, 11)[:, None, None]], axis=1).reshape(-1, 2)
+            for t in tracks]
+    d = np.linalg.norm(fine[0] - fine[1], axis=1)
+    assert d.min() >= P.beta_m * 0.95
+    assert np.abs(tracks[0][:, 1]).max() > 0.2 and np.abs(tracks[1][:, 1] - 0.05).max() > 0.2
+
+
+def test_command_and_debug_contract():
+    pl = GTPlanner()
+    pl.reset(start=np.zeros(2), goal=np.array([8.0, 0.0]), speed=1.2, rng=np.random.default_rng(1))
+    o = obs(0.0, [0, 0], 0.0, [8, 0], ids=[3, 4, 9],
+            p=[[6.0, 0.1], [6.0, 0.9], [0.0, 6.0]], v=[[-1.2, 0.0], [-1.2, 0.0], [0.0, 1.0]])
+    c = pl.plan(o)
+    assert KEYS <= set(c.debug)
+    assert c.debug["plan"].shape == (P.horizon_steps + 1, 2)
+    assert set(c.debug["predictions"]) == {3, 4, 9}
+    assert all(v.shape == (P.horizon_steps + 1, 2) for v in c.debug["predictions"].values())
+    assert c.debug["groups"] == [[3, 4]]
+    assert c.debug["collision_agents"] is True and c.debug["converged"] is True
+    speed = np.linalg.norm(c.velocity)
+    assert speed == pytest.approx(1.2) or speed == pytest.approx(1.2 * P.decelerate_factor)
+    # deterministic: same observation → same command
+    c2 = GTPlanner()
+    c2.reset(start=np.zeros(2), goal=np.array([8.0, 0.0]), speed=1.2, rng=np.random.default_rng(5))
+    np.testing.assert_array_equal(c2.plan(o).velocity, c.velocity)
+
+
+def test_first_action_and_stop_radius():
+    pl = GTPlanner()
+    pl.reset(start=np.zeros(2), goal=np.array([0.0, 10.0]), speed=1.0, rng=np.random.default_rng(0))
+    c = pl.plan(obs(0.0, [0, 0], 0.0, [0, 10]))
+    # goal at +90°: the best first action turns by an allowed step towards it
+    ang = np.arctan2(c.velocity[1], c.velocity[0])
+    assert np.isclose(ang % (np.pi / 6), 0, atol=1e-9) or np.isclose(ang % (np.pi / 6), np.pi / 6, atol=1e-9)
+    assert 0 < ang <= np.pi / 2 + 1e-12
+    c = pl.plan(obs(0.0, [0, 9.8], 0.0, [0, 10]))
+    assert np.allclose(c.velocity, 0) and c.debug["arrived"]
+
+
+def test_wall_between_robot_and_goal_is_avoided():
+    grid = np.zeros((600, 1000), dtype=bool)     # 10 × 6 m at 1 cm
+    grid[200:400, 500:504] = True                 # wall x = 5 m, y 2–4 m
+    om = obstacle_map(grid, (0.0, 0.0), 0.01)
+    pl = GTPlanner()
+    (track,), _ = drive([pl], [[1.0, 3.0]], [[9.0, 3.0]], steps=40, obstacles=om)
+    assert np.linalg.norm(track[-1] - [9.0, 3.0]) <= P.goal_tolerance_m
+    fine = np.concatenate([track[:-1] + (track[1:] - track[:-1]) * w for w in np.linspace(0, 1, 50)])
+    assert not om.occupied(fine).any()

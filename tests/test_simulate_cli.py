@@ -1,0 +1,116 @@
+"""``python -m pipeline simulate`` on the extracted zara01 scene: outputs, determinism, and a
+failing planner that leaves other runs untouched."""
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline import simulate
+from pipeline.errors import run_cli
+from pipeline.planners.base import Command
+
+#: the committed exp2: zara01, 6 people, a cheap window
+EXP = {"id": "cli1", "scene": "zara01", "start_s": 319.28, "duration_s": 15.0, "target": 137}
+
+
+class Exploding:
+    """A planner that fails half-way (used through ``--run test_simulate_cli:Exploding/cli1``)."""
+
+    name = "exploding"
+
+    def reset(self, *, start, goal, speed, rng):
+        self.n = 0
+
+    def plan(self, obs):
+        self.n += 1
+        if self.n > 3:
+            raise RuntimeError("solver diverged")
+        return Command(velocity=np.array([0.5, 0.0]))
+
+
+class NaNs(Exploding):
+    def plan(self, obs):
+        return Command(velocity=np.array([np.nan, np.nan]))
+
+
+@pytest.fixture()
+def build(tmp_path, extracted_build):
+    """A fresh build folder sharing the extracted scenes (read-only) of the session."""
+    b = tmp_path / "build"
+    b.mkdir()
+    for sub in ("scenes", "tracks"):
+        os.symlink(extracted_build / sub, b / sub)
+    cfg = tmp_path / "experiments.json"
+    cfg.write_text('{\n  "experiments": [\n    ' + json.dumps(EXP) + "\n  ]\n}\n")
+    return b, cfg
+
+
+def _run(build, cfg, run, *extra):
+    return run_cli(simulate.main, ["--run", run, "--build", str(build), "--config", str(cfg), *extra])
+
+
+def test_ho_and_vfh_runs_write_the_contract(build):
+    b, cfg = build
+    assert _run(b, cfg, "HO/cli1") == 0
+    assert _run(b, cfg, "VFH/cli1") == 0
+    ho = pd.read_csv(b / "runs/HO/cli1/trajectories.csv")
+    vfh = pd.read_csv(b / "runs/VFH/cli1/trajectories.csv")
+    for df in (ho, vfh):
+        assert list(df.columns) == ["frame", "time_s", "agent_id", "x_m", "y_m", "is_target"]
+        assert df.frame.between(7982, 7982 + 374).all()
+        np.testing.assert_allclose(df.time_s, df.frame / 25.0)
+    assert set(ho.loc[ho.is_target == 1, "agent_id"]) == {137}
+    assert set(vfh.loc[vfh.is_target == 1, "agent_id"]) == {0}
+    assert 137 not in set(vfh.agent_id) and 0 not in set(ho.agent_id)
+    # the robot starts where and when the pedestrian did
+    h0 = ho[ho.agent_id == 137].iloc[0]
+    r0 = vfh[vfh.agent_id == 0].iloc[0]
+    assert r0.frame == h0.frame and np.hypot(r0.x_m - h0.x_m, r0.y_m - h0.y_m) < 1e-6
+    info = json.loads((b / "runs/VFH/cli1/run.json").read_text())
+    for key in ("condition", "experiment", "scene", "fps", "start_frame", "end_frame",
+                "target_agent", "planner", "success", "reached_goal_time_s", "goal", "start",
+                "recording"):
+        assert key in info
+    assert info["success"] and info["planner"] == "VFH" and info["target_agent"] == 0
+    last = vfh[vfh.agent_id == 0].iloc[-1]
+    assert np.hypot(last.x_m - info["goal"][0], last.y_m - info["goal"][1]) <= 0.3
+    assert last.time_s == pytest.approx(info["reached_goal_time_s"])
+    assert (b / "rerun/run_VFH_cli1.rrd").stat().st_size > 1000
+    assert info["recording"] == str(b / "rerun/run_VFH_cli1.rrd")
+
+
+def test_same_seed_same_bytes(build):
+    b, cfg = build
+    out = []
+    for _ in range(2):
+        assert _run(b, cfg, "VFH/cli1", "--no-recording") == 0
+        out.append((b / "runs/VFH/cli1/trajectories.csv").read_bytes())
+    assert out[0] == out[1]
+
+
+@pytest.mark.parametrize("planner, words", [("Exploding", "raised RuntimeError at t = "),
+                                            ("NaNs", "non-finite")])
+def test_failing_planner_fails_only_its_run(build, capsys, planner, words):
+    b, cfg = build
+    assert _run(b, cfg, "HO/cli1", "--no-recording") == 0
+    before = (b / "runs/HO/cli1/trajectories.csv").read_bytes()
+    capsys.readouterr()
+    run = f"test_simulate_cli:{planner}/cli1"
+    assert _run(b, cfg, run, "--no-recording") == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: run test_simulate_cli:{planner}/cli1 failed")
+    assert words in err[0]
+    assert not (b / "runs" / f"test_simulate_cli:{planner}").joinpath("cli1").exists()
+    assert (b / "runs/HO/cli1/trajectories.csv").read_bytes() == before
+
+
+def test_bad_run_argument(build, capsys):
+    b, cfg = build
+    assert _run(b, cfg, "XX/cli1") == 2
+    assert "unknown condition 'XX'" in capsys.readouterr().err
+    assert _run(b, cfg, "GT/nope") == 2
+    assert "no experiment 'nope'" in capsys.readouterr().err
