@@ -24,7 +24,8 @@ RUNS := $(foreach c,$(CONDITIONS),$(foreach e,$(EXPERIMENTS),$(BUILD)/runs/$(c)/
 
 SCENES_SRC := $(wildcard scenes/*.py) scenes/data_manifest.json pipeline/extract.py
 MODEL_SRC := $(wildcard pipeline/model/*.py) $(wildcard pipeline/planners/*.py) scenes/model.json
-SIM_SRC := pipeline/simulate.py pipeline/experiments.py scenes/experiments.json $(MODEL_SRC)
+SIM_SRC := pipeline/simulate.py pipeline/experiments.py pipeline/run_recording.py pipeline/recording.py \
+    pipeline/metrics.py scenes/experiments.json scenes/vfh.json $(MODEL_SRC)
 RENDER_SRC := $(wildcard render/*.py)
 SURVEY_SRC := $(wildcard survey/*.py) $(shell find survey/web -type f -not -path '*/node_modules/*' 2>/dev/null)
 ANALYSIS_SRC := $(wildcard analysis/*.py)
@@ -62,7 +63,7 @@ $(BUILD)/runs/%/trajectories.csv: $(STAMP)/extract $(SIM_SRC)
 	$(PY) -m pipeline simulate --run $* --build $(BUILD)
 
 metrics: $(BUILD)/metrics.csv
-$(BUILD)/metrics.csv: $(RUNS) pipeline/metrics.py pipeline/metrics_report.py $(ANALYSIS_SRC)
+$(BUILD)/metrics.csv: $(RUNS) pipeline/metrics.py pipeline/metrics_report.py scenes/model.json $(ANALYSIS_SRC)
 	$(PY) -m pipeline metrics --build $(BUILD)
 
 # --- stage 3: survey videos ---------------------------------------------------------------

@@ -181,10 +181,11 @@ def render_html(stats: dict, figdir: Path) -> str:
               if stats["synthetic"] else "")
     excl = ", ".join(f"{n} {k}" for k, n in s["excluded"].items()) or "none"
     gender = ", ".join(f"{v:.1f}% {k}" for k, v in d["gender_pct"].items() if v > 0)
+    paper_gender = " and ".join(f"{v:g}% {k}" for k, v in p["gender_pct"].items())
     demo = (
         "<table><tr><th></th><th>this panel</th><th>paper (Table 1)</th></tr>"
         f"<tr><td>Number of participants</td><td>{d['n']}</td><td>{p['n_participants']}</td></tr>"
-        f"<tr><td>Gender</td><td>{gender}</td><td>58% male and 42% female</td></tr>"
+        f"<tr><td>Gender</td><td>{gender}</td><td>{paper_gender}</td></tr>"
         f"<tr><td>Age (mean ± sd)</td><td>{d['age']['mean']:.2f} ± {d['age']['sd']:.2f}</td>"
         f"<td>{p['age']['mean']} ± {p['age']['sd']}</td></tr>"
         "<tr><td>Experience with robotics (1-5, mean ± sd)</td>"

@@ -209,20 +209,32 @@ def _validate_key(key_path: Path, problems: list[Problem]):
     return key, rows
 
 
-def _load_arrows(key_path: Path) -> dict[str, dict[int, int]] | None:
-    """``video_id -> {arrow: agent_id}`` from ``arrows.csv`` beside the key, if present."""
-    path = key_path.with_name("arrows.csv")
+ARROW_COLUMNS = ("video_id", "arrow", "agent_id")
+
+
+def load_arrows(key_csv, problems: list[Problem]) -> dict[str, dict[int, int]] | None:
+    """``video_id -> {arrow: agent_id}`` from the renderer's ``arrows.csv`` beside the key.
+
+    Returns None when there is no ``arrows.csv`` (the cross-check of ``weird_agent`` against
+    it is then skipped).  A missing column or a non-integer ``arrow`` / ``agent_id`` cell adds
+    a :class:`Problem` (file, line, column) to ``problems``.
+    """
+    path = Path(key_csv).with_name("arrows.csv")
     if not path.exists():
         return None
+    _, rows = _read_rows(path, ARROW_COLUMNS, problems)
+    chk = _Checker(path.name, problems)
     out: dict[str, dict[int, int]] = defaultdict(dict)
-    try:
-        df = pd.read_csv(path, dtype=str)
-        for vid, arrow, agent in zip(df["video_id"], df["arrow"], df["agent_id"]):
-            a, g = _int(str(arrow)), _int(str(agent))
-            if a is not None and g is not None:
-                out[str(vid)][a] = g
-    except (KeyError, ValueError, pd.errors.ParserError):
-        return None  # a malformed arrows file only disables the optional cross-check
+    for line, r in rows:
+        vals = []
+        for col in ("arrow", "agent_id"):
+            v = _int(r[col]) if r[col] else None
+            if v is None or v < 0:
+                chk.add(line, col, f"{r[col]!r} is not a non-negative integer" if r[col]
+                        else "empty")
+            vals.append(v)
+        if None not in vals:
+            out[r["video_id"]][vals[0]] = vals[1]
     return dict(out)
 
 
@@ -230,7 +242,7 @@ def _validate(participants_csv, responses_csv, key_csv):
     p_path, r_path, k_path = Path(participants_csv), Path(responses_csv), Path(key_csv)
     problems: list[Problem] = []
     key, _ = _validate_key(k_path, problems)
-    arrows = _load_arrows(k_path)
+    arrows = load_arrows(k_path, problems)
     robot_id = ROBOT_ID
 
     # participants

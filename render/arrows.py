@@ -1,8 +1,14 @@
 """Drawing one survey frame from arrays: identical blue arrows, an optional red circle.
 
-Everything here is pure (numpy arrays in, a uint8 RGB image out) and knows nothing about
-agents, robots or conditions: an arrow is a position and a heading, so the robot cannot be
-drawn differently from a pedestrian even by mistake.
+Everything here is pure (numpy arrays in, an image out) and knows nothing about agents,
+robots or conditions: an arrow is a position and a heading, so the robot cannot be drawn
+differently from a pedestrian even by mistake.
+
+Frames are drawn straight into planar yuv420p (the videos' pixel format), luma at full and
+chroma at half resolution, both anti-aliased: the encoder then needs no colour conversion
+(OpenCV's or ffmpeg's RGB → yuv420p would cost more than the drawing).  Blending is linear,
+so drawing in YUV equals drawing in RGB and converting.  :func:`draw_frame` gives the same
+frame as RGB, for tests and contact sheets.
 
 Coordinates are image pixels, ``x`` = column, ``y`` = row (row down); a heading is
 ``atan2(d row, d col)``, so heading 0 points right and +pi/2 points down the image.
@@ -84,30 +90,99 @@ def _fixed(points: np.ndarray) -> np.ndarray:
     return np.rint(points * _SCALE).astype(np.int32)
 
 
-def draw_frame(background: np.ndarray, xy: np.ndarray, heading: np.ndarray, *,
-               circle_xy: np.ndarray | None = None) -> np.ndarray:
-    """Draw one frame: identical anti-aliased arrows, optionally one red circle.
+#: Full-range (JPEG) chroma → BT.601 limited-range chroma, the matrix ffmpeg assumes for
+#: untagged SD yuv420p and OpenCV's RGB2YUV_I420 uses: c' = 128 + (224/255)·(c − 128).
+_CHROMA_SCALE = 224.0 / 255.0
+
+
+def rgb_to_i420(frame: np.ndarray) -> np.ndarray:
+    """RGB (H, W, 3) uint8 → planar yuv420p as a (H·3/2, W) uint8 array (BT.601 limited).
+
+    Luma per pixel (OpenCV); chroma from the 2×2 box average of RGB (OpenCV's own I420
+    conversion point-samples the top-left pixel, which shifts and aliases colour edges).
+    Chroma is within one level of the exact BT.601 value.
+    """
+    frame = np.ascontiguousarray(frame)
+    h, w = frame.shape[:2]
+    if h % 2 or w % 2:
+        raise ValueError(f"yuv420p needs an even frame size, got {w}x{h}")
+    out = cv2.cvtColor(frame, cv2.COLOR_RGB2YUV_I420)
+    small = cv2.resize(frame, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    ycrcb = cv2.convertScaleAbs(cv2.cvtColor(small, cv2.COLOR_RGB2YCrCb), alpha=_CHROMA_SCALE,
+                                beta=128.0 * (1.0 - _CHROMA_SCALE))
+    _, cr, cb = cv2.split(ycrcb)  # the scaled luma is not used
+    _, u, v = _planes(out)
+    u[...] = cb
+    v[...] = cr
+    return out
+
+
+def i420_to_rgb(buf: np.ndarray) -> np.ndarray:
+    """Planar yuv420p (H·3/2, W) → RGB (H, W, 3) uint8."""
+    return cv2.cvtColor(np.ascontiguousarray(buf), cv2.COLOR_YUV2RGB_I420)
+
+
+def _planes(buf: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Views of the Y (H, W), U and V (H/2, W/2) planes of a contiguous yuv420p buffer."""
+    h, w = buf.shape[0] * 2 // 3, buf.shape[1]
+    flat = buf.reshape(-1)  # a view: the buffer is C-contiguous
+    n, q = h * w, h * w // 4
+    return (flat[:n].reshape(h, w), flat[n:n + q].reshape(h // 2, w // 2),
+            flat[n + q:].reshape(h // 2, w // 2))
+
+
+def _yuv(rgb: tuple[int, int, int]) -> tuple[int, int, int]:
+    y, u, v = _planes(rgb_to_i420(np.full((2, 2, 3), rgb, np.uint8)))
+    return int(y[0, 0]), int(u[0, 0]), int(v[0, 0])
+
+
+ARROW_YUV = _yuv(ARROW_RGB)
+CIRCLE_YUV = _yuv(CIRCLE_RGB)
+
+
+def _to_chroma(points: np.ndarray) -> np.ndarray:
+    # chroma sample (i, j) is the average of luma pixels 2i, 2i+1: centre at 2i + 0.5
+    return (points - 0.5) / 2.0
+
+
+def draw_i420(background: np.ndarray, xy: np.ndarray, heading: np.ndarray, *,
+              circle_xy: np.ndarray | None = None) -> np.ndarray:
+    """Draw one frame into a copy of a planar yuv420p background.
 
     Parameters
     ----------
-    background : (H, W, 3) uint8 RGB image; not modified.
+    background : (H·3/2, W) uint8 yuv420p (see :func:`rgb_to_i420`); not modified.
     xy : (N, 2) pixel positions of the visible arrows.
     heading : (N,) headings in radians (image coordinates).
     circle_xy : optional (2,) pixel centre of the red circle.
 
     Returns
     -------
-    (H, W, 3) uint8 RGB frame.
+    (H·3/2, W) uint8 yuv420p frame.
     """
     frame = np.array(background, dtype=np.uint8, copy=True, order="C")
+    y, u, v = _planes(frame)
     if len(xy):
-        polys = _fixed(arrow_polygons(xy, heading))
-        cv2.fillPoly(frame, list(polys), ARROW_RGB, lineType=cv2.LINE_AA, shift=SHIFT)
+        polys = arrow_polygons(xy, heading)
+        full, half = list(_fixed(polys)), list(_fixed(_to_chroma(polys)))
+        cv2.fillPoly(y, full, ARROW_YUV[0], lineType=cv2.LINE_AA, shift=SHIFT)
+        cv2.fillPoly(u, half, ARROW_YUV[1], lineType=cv2.LINE_AA, shift=SHIFT)
+        cv2.fillPoly(v, half, ARROW_YUV[2], lineType=cv2.LINE_AA, shift=SHIFT)
     if circle_xy is not None and np.all(np.isfinite(circle_xy)):
-        centre = tuple(int(v) for v in _fixed(np.asarray(circle_xy, dtype=float)))
-        cv2.circle(frame, centre, int(round(CIRCLE_RADIUS_PX * _SCALE)), CIRCLE_RGB,
-                   thickness=CIRCLE_THICKNESS_PX, lineType=cv2.LINE_AA, shift=SHIFT)
+        c = np.asarray(circle_xy, dtype=float)
+        for plane, value, centre, radius, thick in (
+                (y, CIRCLE_YUV[0], c, CIRCLE_RADIUS_PX, CIRCLE_THICKNESS_PX),
+                (u, CIRCLE_YUV[1], _to_chroma(c), CIRCLE_RADIUS_PX / 2, 1),
+                (v, CIRCLE_YUV[2], _to_chroma(c), CIRCLE_RADIUS_PX / 2, 1)):
+            cv2.circle(plane, tuple(int(t) for t in _fixed(centre)), int(round(radius * _SCALE)),
+                       value, thickness=thick, lineType=cv2.LINE_AA, shift=SHIFT)
     return frame
+
+
+def draw_frame(background: np.ndarray, xy: np.ndarray, heading: np.ndarray, *,
+               circle_xy: np.ndarray | None = None) -> np.ndarray:
+    """:func:`draw_i420` on an RGB background, returned as RGB (H, W, 3) uint8."""
+    return i420_to_rgb(draw_i420(rgb_to_i420(background), xy, heading, circle_xy=circle_xy))
 
 
 def grey_background(width: int, height: int) -> np.ndarray:

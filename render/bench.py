@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -83,6 +84,12 @@ class PeakMemory:
         self._thread.join()
 
 
+def _cpu_s() -> float:
+    """CPU seconds (user + system) of this process and every reaped descendant."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def _run_all(commands: list[list[str]], jobs: int) -> float:
     def one(cmd):
         proc = subprocess.run(cmd, capture_output=True)
@@ -133,10 +140,10 @@ def main(argv: list[str] | None = None) -> int:
         out = scratch / "videos"
         print(f"render.bench: rendering with {jobs} workers …", file=sys.stderr)
         with PeakMemory() as mem:
-            t0 = time.perf_counter()
+            c0, t0 = _cpu_s(), time.perf_counter()
             summary = videos.render_all(src, experiments=experiments, jobs=jobs, out=out,
                                         progress=sys.stderr.isatty(), **kwargs)
-            render_s = time.perf_counter() - t0
+            render_s, render_cpu = time.perf_counter() - t0, _cpu_s() - c0
 
         key = [r for r in summary["results"]]
         mp4s = [out / r["set"] / f"{r['video_id']}.mp4" for r in key]
@@ -149,9 +156,13 @@ def main(argv: list[str] | None = None) -> int:
         decode = [[encode.ffmpeg_exe(), "-v", "error", "-nostdin", "-i", str(m), "-f", "null", "-"]
                   for m in mp4s]
         print("render.bench: ffmpeg-only baseline …", file=sys.stderr)
+        c0 = _cpu_s()
         decode_s = _run_all(decode, jobs)
+        c1 = _cpu_s()
         reencode_s = _run_all(reencode, jobs)
+        c2 = _cpu_s()
         encode_s = max(reencode_s - decode_s, 1e-9)
+        encode_cpu = max((c2 - c1) - (c1 - c0), 1e-9)
 
         by_set: dict[str, list[int]] = {}
         for r in key:
@@ -170,6 +181,11 @@ def main(argv: list[str] | None = None) -> int:
             "ratio_render_to_encode_only": round(render_s / encode_s, 3),
             "ratio_target": RATIO_TARGET,
             "ratio_ok": render_s / encode_s <= RATIO_TARGET,
+            "cpu_s": {"render": round(render_cpu, 2), "encode_only": round(encode_cpu, 2),
+                      "reencode": round(c2 - c1, 2), "decode": round(c1 - c0, 2),
+                      "note": "CPU time (user+sys, incl. children) is robust to other load on "
+                              "the machine; wall times are not"},
+            "ratio_cpu_render_to_encode_only": round(render_cpu / encode_cpu, 3),
             "peak_rss_mb": round(mem.peak / 2**20, 1),
             "peak_rss_method": "sum of RSS of this process and all descendants (pool workers, "
                                "ffmpeg), sampled every 50 ms; shared pages counted once per process",
@@ -184,7 +200,8 @@ def main(argv: list[str] | None = None) -> int:
         shutil.rmtree(scratch, ignore_errors=True)
     write_text(build / "bench" / "render.json", json.dumps(result, indent=2) + "\n")
     print(json.dumps({k: result[k] for k in ("n_videos", "n_frames", "render_s",
-                                             "ratio_render_to_encode_only", "peak_rss_mb")}))
+                                             "ratio_render_to_encode_only",
+                                             "ratio_cpu_render_to_encode_only", "peak_rss_mb")}))
     print(f"encode-only baseline {result['baseline']['encode_only_s']} s → "
           f"{build / 'bench' / 'render.json'}", file=sys.stderr)
     return 0

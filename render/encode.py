@@ -1,10 +1,8 @@
 """Deterministic H.264/MP4 and VP9/WebM encoding (and probing) with imageio-ffmpeg's ffmpeg.
 
-One ffmpeg process per video reads raw frames on stdin and writes both files at once, so
-each frame is produced and piped only once.  Frames are drawn in RGB and converted to
-yuv420p here with OpenCV (BT.601 limited range, the same matrix ffmpeg's own conversion
-uses): 0.2 ms a frame against about 1.8 ms in ffmpeg's bit-exact swscale, and half the bytes
-through the pipe.  Determinism: fixed encoder settings, one
+One ffmpeg process per video reads raw yuv420p frames on stdin (drawn in that format by
+:mod:`render.arrows`, so ffmpeg converts nothing) and writes both files at once, so each
+frame is produced and piped only once.  Determinism: fixed encoder settings, one
 encoder thread (x264 and libvpx output depends on the thread count), bitexact muxing and
 no metadata, so the same frames give the same bytes on any machine with the same binary.
 """
@@ -18,6 +16,8 @@ from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
+
+from render.arrows import rgb_to_i420
 
 #: H.264 for Safari/Chrome/Edge: yuv420p (the only pixel format every browser decodes),
 #: moov atom first (+faststart) so playback starts before the download ends.
@@ -66,32 +66,6 @@ def encode_command(mp4: Path | None, webm: Path | None, width: int, height: int,
     return cmd
 
 
-#: Full-range (JPEG) chroma → BT.601 limited-range chroma, the matrix ffmpeg assumes for
-#: untagged SD yuv420p and OpenCV's RGB2YUV_I420 uses: c' = 128 + (224/255)·(c − 128).
-_CHROMA_SCALE = 224.0 / 255.0
-
-
-def rgb_to_i420(frame: np.ndarray) -> np.ndarray:
-    """RGB (H, W, 3) uint8 → planar yuv420p as a (H·3/2, W) uint8 array.
-
-    Luma per pixel (OpenCV); chroma from the 2×2 box average of RGB (OpenCV's own I420
-    conversion point-samples the top-left pixel, which shifts and aliases colour edges).
-    Chroma is within one level of the exact BT.601 value.
-    """
-    import cv2
-
-    frame = np.ascontiguousarray(frame)
-    h, w = frame.shape[:2]
-    out = cv2.cvtColor(frame, cv2.COLOR_RGB2YUV_I420)
-    small = cv2.resize(frame, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
-    ycrcb = cv2.convertScaleAbs(cv2.cvtColor(small, cv2.COLOR_RGB2YCrCb), alpha=_CHROMA_SCALE,
-                                beta=128.0 * (1.0 - _CHROMA_SCALE))
-    _, cr, cb = cv2.split(ycrcb)  # the scaled luma is not used
-    out[h:h + h // 4] = cb.reshape(h // 4, w)    # U = Cb
-    out[h + h // 4:] = cr.reshape(h // 4, w)     # V = Cr
-    return out
-
-
 class EncodeError(RuntimeError):
     """ffmpeg failed; the message carries its last stderr line."""
 
@@ -114,11 +88,19 @@ class Encoder:
                                       stderr=self._log)
 
     def write(self, frame: np.ndarray) -> None:
+        """Append one RGB (H, W, 3) uint8 frame."""
         if frame.shape != (self.height, self.width, 3) or frame.dtype != np.uint8:
             raise ValueError(f"frame must be uint8 ({self.height}, {self.width}, 3), got "
                              f"{frame.dtype} {frame.shape}")
+        self.write_i420(rgb_to_i420(frame))
+
+    def write_i420(self, buf: np.ndarray) -> None:
+        """Append one planar yuv420p frame, (H·3/2, W) uint8."""
+        if buf.shape != (self.height * 3 // 2, self.width) or buf.dtype != np.uint8:
+            raise ValueError(f"yuv420p frame must be uint8 ({self.height * 3 // 2}, "
+                             f"{self.width}), got {buf.dtype} {buf.shape}")
         try:
-            self._proc.stdin.write(rgb_to_i420(frame).data)
+            self._proc.stdin.write(np.ascontiguousarray(buf).data)
         except BrokenPipeError:
             self._fail()
         self.n_frames += 1

@@ -66,12 +66,12 @@ def video_paths(out_dir: Path, job: VideoJob) -> dict[str, Path]:
 
 
 def frame_at(job: VideoJob, t: int, background: np.ndarray) -> np.ndarray:
-    """Draw frame ``t`` of a job."""
+    """Draw frame ``t`` of a job on a yuv420p background; returns yuv420p."""
     vis = job.visible[t]
     circle = None
     if job.circle_arrow is not None and vis[job.circle_arrow]:
         circle = job.xy[t, job.circle_arrow]
-    return arrows.draw_frame(background, job.xy[t, vis], job.heading[t, vis], circle_xy=circle)
+    return arrows.draw_i420(background, job.xy[t, vis], job.heading[t, vis], circle_xy=circle)
 
 
 def agents_json(job: VideoJob) -> list[dict]:
@@ -124,15 +124,16 @@ def render_job(job: VideoJob, out_dir: str | Path, *, webm: bool = True) -> dict
     background = job.background
     if background is None:
         background = arrows.grey_background(job.width, job.height)
+    background = arrows.rgb_to_i420(background)
     sheet_at = sorted(set(np.linspace(0, job.n_frames - 1, SHEET_FRAMES).round().astype(int)))
     kept = []
     with Encoder(paths["mp4"], paths["webm"] if webm else None, job.width, job.height,
                  job.fps) as enc:
         for t in range(job.n_frames):
             frame = frame_at(job, t, background)
-            enc.write(frame)
+            enc.write_i420(frame)
             if t in sheet_at:
-                kept.append(frame)
+                kept.append(arrows.i420_to_rgb(frame))
     sheet = contact_sheet(kept, sheet_at)
     if not cv2.imwrite(str(paths["sheet"]), cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR)):
         raise OSError(f"cannot write {paths['sheet']}")

@@ -37,7 +37,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from analysis.schema import PARTICIPANT_COLUMNS, RESPONSE_COLUMNS, ROBOT_CONDITIONS
+from analysis.schema import (PARTICIPANT_COLUMNS, RESPONSE_COLUMNS, ROBOT_CONDITIONS,
+                             ExportError, load_arrows)
 from pipeline.atomic import atomic_dir
 from pipeline.errors import InputError, run_cli
 from pipeline.paths import CONDITIONS, ROBOT_ID
@@ -362,24 +363,14 @@ def read_arrows(key_path: str | Path) -> dict[str, dict[int, int]] | None:
     Raises
     ------
     InputError
-        A missing column or a non-integer ``arrow`` / ``agent_id`` cell, naming file and line.
+        A missing column or a non-integer ``arrow`` / ``agent_id`` cell, naming file and line
+        (the checks of :func:`analysis.schema.load_arrows`).
     """
-    path = Path(key_path).with_name("arrows.csv")
-    if not path.exists():
-        return None
-    df = pd.read_csv(path, dtype=str, keep_default_na=False)
-    for col in ("video_id", "arrow", "agent_id"):
-        if col not in df.columns:
-            raise InputError(f"missing column {col!r}", path=path, line=1, field=col)
-    for col in ("arrow", "agent_id"):
-        num = pd.to_numeric(df[col], errors="coerce")
-        bad = num.isna() | (num != num.round())
-        if bad.any():
-            i = int(np.flatnonzero(bad.to_numpy())[0])
-            raise InputError(f"{df[col].iloc[i]!r} is not an integer", path=path, line=i + 2,
-                             field=col)
-        df[col] = num.astype(int)
-    return {str(v): dict(zip(g["arrow"], g["agent_id"])) for v, g in df.groupby("video_id")}
+    problems: list = []
+    arrows = load_arrows(key_path, problems)
+    if problems:
+        raise ExportError(problems)
+    return arrows
 
 
 def write_panel(panel: SyntheticPanel, out: str | Path) -> None:

@@ -253,3 +253,13 @@ def test_utf8_bom_header_is_accepted(export):
     p_csv, r_csv, key_csv = export
     p_csv.write_bytes(b"\xef\xbb\xbf" + p_csv.read_bytes())
     assert validate_export(p_csv, r_csv, key_csv) == []
+
+
+def test_malformed_arrows_csv_is_a_problem_not_a_silent_skip(export):
+    p_csv, r_csv, key_csv = export
+    arrows = key_csv.with_name("arrows.csv")
+    arrows.write_text("video_id,arrow,agent_id\nzz,0,5\nzz,x,6\n")  # video in no response
+    problems = validate_export(p_csv, r_csv, key_csv)
+    assert [(p.file, p.row, p.column) for p in problems] == [("arrows.csv", 3, "arrow")]
+    with pytest.raises(ExportError):  # nobody to exclude: the analysis refuses
+        load_export(p_csv, r_csv, key_csv, exclude_invalid=True)

@@ -91,3 +91,28 @@ def test_path_metrics_row():
     failed = M.path_metrics(path[:3], others[:3], goal=np.array([4.0, 0.0]), dt=0.04,
                             diagonal=20.0, vital_space=0.5, reached_time_s=None, start_time_s=10.0)
     assert failed["success"] == 0 and np.isnan(failed["time_to_goal_s"])
+
+
+from hypothesis import given, settings
+from hypothesis import strategies as hs
+
+_paths = hs.lists(hs.tuples(hs.floats(-20, 20), hs.floats(-20, 20)), min_size=3, max_size=30)
+
+
+@settings(max_examples=60, deadline=None)
+@given(_paths, hs.floats(0, 2 * np.pi), hs.floats(0.1, 10), hs.floats(-50, 50), hs.booleans())
+def test_plr_pr_invariant_under_similarity_and_mirroring(pts, angle, scale, shift, mirror):
+    p = np.asarray(pts, dtype=float)
+    if M.path_length(p) < 1e-3 or np.linalg.norm(np.diff(p, axis=0), axis=1).min() < 1e-2:
+        return
+    c, s = np.cos(angle), np.sin(angle)
+    T = np.array([[c, -s], [s, c]]) * scale
+    if mirror:  # the zara frame is a mirror image: metrics must not depend on handedness
+        T = T @ np.diag([1.0, -1.0])
+    q = p @ T.T + shift
+    plr = M.path_length_ratio(p)
+    assert 0 <= plr <= 1 + 1e-12
+    assert M.path_length_ratio(q) == pytest.approx(plr, rel=1e-9, abs=1e-12)
+    pr = M.path_regularity(p, min_step=1e-6)
+    assert 0 <= pr <= 1
+    assert M.path_regularity(q, min_step=1e-6 * scale) == pytest.approx(pr, abs=1e-9)

@@ -17,8 +17,8 @@ def test_distance_samples_by_hand():
         [1, 4, 0.0, -0.5, 0.0, 0.0],
     ])
     s = estimate.distance_samples(obs, [[1, 2]])
-    # walking peds 1, 2, 3 → nearest non-mate: 1→4 0.5, 2→3 sqrt(4+0.64), 3→1 2.0 (3 has no mates)
-    np.testing.assert_allclose(np.sort(s.nongroup_nn), np.sort([0.5, np.hypot(2, 0.8), 2.0]))
+    # walking peds 1, 2, 3 → nearest non-mate: 1→4 0.5, 2→4 1.3, 3→1 2.0 (4 at 2.06 is farther)
+    np.testing.assert_allclose(np.sort(s.nongroup_nn), [0.5, 1.3, 2.0])
     np.testing.assert_allclose(s.group_nn, [0.8, 0.8])
     np.testing.assert_allclose(s.group_heading, [np.arctan2(0.1, 1.0)] * 2, atol=1e-12)
 

@@ -180,7 +180,7 @@ def test_video_ids_are_opaque_deterministic_and_keyed():
 
 
 def test_rgb_to_i420_matches_bt601_with_box_filtered_chroma():
-    from render.encode import rgb_to_i420
+    from render.arrows import rgb_to_i420
 
     rng = np.random.default_rng(3)
     f = rng.integers(0, 256, (8, 12, 3)).astype(np.uint8)

@@ -43,6 +43,8 @@ def mirror(tmp_path, ucy_eth_root):
 def test_manifest_matches_the_dataset_tsv(ucy_eth_root):
     assert data.manifest()["ucy-eth"] == data.manifest_from_tsv(ucy_eth_root / "MANIFEST.tsv")
     assert len(data.files("eth-ucy-benchmark")) == 6
+    bench = data.dataset_root("eth-ucy-benchmark") / "MANIFEST.tsv"
+    assert data.manifest()["eth-ucy-benchmark"] == data.manifest_from_tsv(bench)
 
 
 def test_local_lookup_verifies(ucy_eth_root):

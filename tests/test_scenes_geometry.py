@@ -13,7 +13,9 @@ from scenes.obstacles import (distance_field, grid_for_bounds, obstacle_map, ras
                               rasterise_pixel_mask, rasterise_polygon, rasterise_segments)
 from scenes.tracks import fill_frames, resample, tracks_frame
 
-SETTINGS = settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# derandomize: the same examples on every run (reproducible CI); no example database on disk
+SETTINGS = settings(max_examples=50, deadline=None, derandomize=True, database=None,
+                    suppress_health_check=[HealthCheck.too_slow])
 
 
 def test_vsp_centre_and_y_flip():

@@ -13,7 +13,8 @@ from scenes.homography import parse_h
 from scenes.obstacles import parse_map_xml
 from scenes.vsp import format_vsp, leading_numbers, parse_vsp
 
-SETTINGS = settings(max_examples=60, deadline=None,
+# derandomize: the same examples on every run (reproducible CI); no example database on disk
+SETTINGS = settings(max_examples=60, deadline=None, derandomize=True, database=None,
                     suppress_health_check=[HealthCheck.too_slow])
 
 VSP = """2 - the number of splines\r

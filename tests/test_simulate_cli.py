@@ -79,8 +79,16 @@ def test_ho_and_vfh_runs_write_the_contract(build):
     last = vfh[vfh.agent_id == 0].iloc[-1]
     assert np.hypot(last.x_m - info["goal"][0], last.y_m - info["goal"][1]) <= 0.3
     assert last.time_s == pytest.approx(info["reached_goal_time_s"])
-    assert (b / "rerun/run_VFH_cli1.rrd").stat().st_size > 1000
     assert info["recording"] == str(b / "rerun/run_VFH_cli1.rrd")
+    from rerun.chunk import RrdReader
+
+    chunks = RrdReader(info["recording"]).stream().to_chunks()
+    entities = {str(c.entity_path) for c in chunks}
+    assert {"/run/pedestrians", "/run/target", "/run/goal", "/run/plan"} <= entities
+    target_rows = sum(c.num_rows for c in chunks if str(c.entity_path) == "/run/target")
+    assert target_rows == (vfh.agent_id == 0).sum()       # one row per robot frame
+    plans = sum(c.num_rows for c in chunks if str(c.entity_path) == "/run/plan")
+    assert plans == info["n_cycles"]                        # one plan per 2 Hz cycle
 
 
 def test_same_seed_same_bytes(build):

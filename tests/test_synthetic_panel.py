@@ -133,7 +133,7 @@ def test_malformed_arrows_csv_names_file_and_line(key, tmp_path):
     (tmp_path / "arrows.csv").write_text("video_id,arrow,agent_id\nv1,0,3\nv1,one,4\n")
     with pytest.raises(InputError) as e:
         read_arrows(tmp_path / "key.csv")
-    assert (e.value.path, e.value.line, e.value.field) == (str(tmp_path / "arrows.csv"), 3, "arrow")
+    assert (e.value.path, e.value.line, e.value.field) == ("arrows.csv", 3, "arrow")
     (tmp_path / "arrows.csv").write_text("video_id,arrow\nv1,0\n")
     with pytest.raises(InputError, match="agent_id"):
         read_arrows(tmp_path / "key.csv")

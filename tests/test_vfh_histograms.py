@@ -212,3 +212,21 @@ def test_goal_in_front_of_a_wall_is_reachable_only_when_cells_beyond_it_are_igno
         pl.reset(start=np.zeros(2), goal=obs.goal, speed=1.0, rng=np.random.default_rng(0))
         v = pl.plan(obs).velocity
         assert (abs(np.arctan2(v[1], v[0])) < 1e-9 and np.hypot(*v) > 0) == straight
+
+
+def test_planner_is_equivariant_under_a_quarter_turn():
+    # a 90-degree turn maps grid cells onto grid cells and sectors onto sectors (18 apart),
+    # so the whole VFH+ pipeline must give the rotated velocity
+    R90 = np.array([[0.0, -1.0], [1.0, 0.0]])
+    peds = np.array([[2.0, 0.1], [1.5, -0.9], [3.0, 1.2]])
+    goal = np.array([6.0, 0.5])
+    out = []
+    for k in range(4):
+        Rk = np.linalg.matrix_power(R90, k)
+        pl = VFHPlanner()
+        pl.reset(start=np.zeros(2), goal=Rk @ goal, speed=1.2, rng=np.random.default_rng(0))
+        cmd = pl.plan(_obs([0, 0], Rk @ goal, peds @ Rk.T, heading=k * np.pi / 2))
+        out.append(np.linalg.matrix_power(R90, 4 - k) @ cmd.velocity)
+    assert np.hypot(*out[0]) > 0 and abs(np.arctan2(out[0][1], out[0][0])) > np.deg2rad(5)
+    for v in out[1:]:
+        np.testing.assert_allclose(v, out[0], atol=1e-9)

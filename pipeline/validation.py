@@ -1,0 +1,306 @@
+"""``python -m pipeline validate --build BUILD``: the pedestrian model as a predictor on ETH/UCY.
+
+The paper validated its model by eye (Fig. 7); this stage does it with numbers.  On the
+standard ETH/UCY benchmark test split (Social-GAN windows: 8 observed + 12 predicted steps
+of 0.4 s, every start frame, pedestrians present in all 20 frames, at least two of them) it
+predicts every pedestrian with
+
+* the game-theoretic model, run at its own Δt = 1.2 s over T = 4 steps (4.8 s, the same
+  horizon) and interpolated linearly to the 12 benchmark times, in two readings:
+  ``GT (Alg. 1)`` — each agent solves the game from its own point of view
+  (:func:`pipeline.model.game.solve_perspective`) — and ``GT (Nash)`` — one sequential
+  best-response equilibrium for everyone (:func:`pipeline.model.game.play`);
+* ``CV`` — constant velocity, the last observed step (Schöller et al. 2020);
+* ``Linear`` — a least-squares straight line through the 8 observed positions.
+
+All pedestrians present at the last observed frame (and the one before, for a velocity)
+take part in the game, whether or not they are evaluated.  No static obstacles are used:
+the benchmark files are not all in the frames of our obstacle maps.
+
+Outputs: ``BUILD/validation/ade_fde.csv`` (method, scene, ADE, FDE in metres, counts),
+``ade_fde.md`` (the table) and ``fig7_validation.png`` (real vs model trajectories in a
+zara1 and a univ (students003) window, like the paper's Fig. 7).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.atomic import atomic_path, write_text
+from pipeline.model.game import pedestrian_agent, play, solve_perspective
+from pipeline.model.groups import recognise_groups
+from pipeline.model.kinematics import interpolate_path
+from pipeline.model.params import ModelParams, load_params
+from pipeline.paths import build_dir
+from scenes.benchmark import (BENCHMARK_SCENES, OBS_LEN, PRED_LEN, STEP_S, BenchmarkFile,
+                              load_benchmark)
+
+METHODS = ("CV", "Linear", "GT (Alg. 1)", "GT (Nash)")
+GAME_METHODS = {"GT (Alg. 1)": solve_perspective, "GT (Nash)": play}
+#: Published constant-velocity ADE/FDE on these windows (``docs/references.md`` §3), shown
+#: beside ours in the Markdown table only, never used in a computation.
+PUBLISHED_CV_SOURCE = "docs/references.md §3 (Schöller et al. 2020 / Social-GAN windows)"
+
+
+# --- predictors: pure functions on arrays -------------------------------------------------
+
+def predict_cv(obs: np.ndarray, pred_len: int = PRED_LEN) -> np.ndarray:
+    """Constant velocity from the last observed step; ``obs`` (n, 8, 2) → (n, 12, 2)."""
+    v = obs[:, -1] - obs[:, -2]
+    return obs[:, -1:] + v[:, None] * np.arange(1, pred_len + 1)[None, :, None]
+
+
+def predict_linear(obs: np.ndarray, pred_len: int = PRED_LEN) -> np.ndarray:
+    """Least-squares line x(t), y(t) through the observed positions, extrapolated."""
+    n_obs = obs.shape[1]
+    t = np.arange(n_obs, dtype=float)
+    X = np.stack([np.ones(n_obs), t], axis=1)
+    coef, *_ = np.linalg.lstsq(X, obs.transpose(1, 0, 2).reshape(n_obs, -1), rcond=None)
+    tf = np.arange(n_obs, n_obs + pred_len, dtype=float)
+    out = np.stack([np.ones(pred_len), tf], axis=1) @ coef
+    return out.reshape(pred_len, -1, 2).transpose(1, 0, 2)
+
+
+def displacement_errors(pred: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-trajectory ADE (mean over steps) and FDE (last step), metres."""
+    d = np.linalg.norm(pred - truth, axis=-1)
+    return d.mean(axis=1), d[:, -1]
+
+
+@dataclass
+class FrameGame:
+    """Model predictions for every pedestrian at one frame: id → (T+1, 2) at Δt steps."""
+
+    paths: dict[int, np.ndarray]
+    converged: bool
+    iterations: int
+    n_agents: int
+    n_colliding: int
+
+
+def game_at_frame(bf: BenchmarkFile, f: int, params: ModelParams, solver) -> FrameGame:
+    """Build the game from frame ``f`` (positions) and ``f − 1`` (last-step velocities) and play it."""
+    ok = ~np.isnan(bf.xy[f, :, 0]) & ~np.isnan(bf.xy[f - 1, :, 0])
+    idx = np.flatnonzero(ok)
+    p = bf.xy[f, idx]
+    v = (bf.xy[f, idx] - bf.xy[f - 1, idx]) / STEP_S
+    groups = recognise_groups(p, v, max_distance=params.group_distance_m,
+                              max_heading=params.group_heading_rad, min_speed=params.min_moving_speed_mps)
+    agents = [pedestrian_agent(bf.ped_ids[idx[g]], p[g], v[g], params) for g in groups]
+    if not agents:
+        return FrameGame({}, True, 0, 0, 0)
+    r = solver(agents, params)
+    return FrameGame(r.member_paths(), bool(r.converged), int(r.iterations), len(agents),
+                     int(r.collision_agents.sum()))
+
+
+# --- evaluation ----------------------------------------------------------------------------
+
+@dataclass
+class SceneResult:
+    scene: str
+    errors: dict[str, tuple[np.ndarray, np.ndarray]]      # method → (ADE per traj, FDE per traj)
+    n_windows: int
+    games: dict[str, list[FrameGame]]
+
+
+def evaluate_scene(scene: str, params: ModelParams, methods=METHODS, progress: bool = True,
+                   max_frames: int | None = None) -> SceneResult:
+    """ADE/FDE of every method on one benchmark scene."""
+    from tqdm import tqdm
+
+    errs: dict[str, list] = {m: [] for m in methods}
+    games: dict[str, list[FrameGame]] = {m: [] for m in methods if m in GAME_METHODS}
+    n_windows = 0
+    times = STEP_S * np.arange(1, PRED_LEN + 1)
+    for bf in load_benchmark(scene):
+        windows = bf.windows()
+        if max_frames is not None:
+            windows = windows[:max_frames]
+        n_windows += len(windows)
+        cache: dict[tuple[str, int], FrameGame] = {}
+        for w in tqdm(windows, desc=f"{scene}:{bf.source.split('/')[-1]}", disable=not progress,
+                      file=sys.stderr, leave=False):
+            obs, fut = w.xy[:, :OBS_LEN], w.xy[:, OBS_LEN:]
+            for m in methods:
+                if m == "CV":
+                    pred = predict_cv(obs)
+                elif m == "Linear":
+                    pred = predict_linear(obs)
+                else:
+                    key = (m, w.obs_frame_index)
+                    if key not in cache:
+                        cache[key] = game_at_frame(bf, w.obs_frame_index, params, GAME_METHODS[m])
+                        games[m].append(cache[key])
+                    fg = cache[key]
+                    pred = np.stack([interpolate_path(fg.paths[int(i)], params.dt_s, times)
+                                     for i in w.ped_ids])
+                errs[m].append(displacement_errors(pred, fut))
+    out = {m: (np.concatenate([e[0] for e in errs[m]]), np.concatenate([e[1] for e in errs[m]]))
+           for m in methods}
+    return SceneResult(scene, out, n_windows, games)
+
+
+def table_rows(results: list[SceneResult], methods=METHODS) -> list[dict]:
+    """Rows of ade_fde.csv: one per method × scene, plus the unweighted AVG over scenes."""
+    rows = []
+    for m in methods:
+        ades, fdes = [], []
+        for r in results:
+            a, f = r.errors[m]
+            ades.append(a.mean()); fdes.append(f.mean())
+            extra = {}
+            if m in r.games and r.games[m]:
+                g = r.games[m]
+                extra = {"games": len(g), "converged_fraction": float(np.mean([x.converged for x in g])),
+                         "mean_iterations": float(np.mean([x.iterations for x in g]))}
+            rows.append({"method": m, "scene": r.scene, "ade_m": float(a.mean()), "fde_m": float(f.mean()),
+                         "n_trajectories": int(a.size), "n_windows": r.n_windows, **extra})
+        rows.append({"method": m, "scene": "AVG", "ade_m": float(np.mean(ades)), "fde_m": float(np.mean(fdes)),
+                     "n_trajectories": int(sum(r.errors[m][0].size for r in results)),
+                     "n_windows": int(sum(r.n_windows for r in results))})
+    return rows
+
+
+CSV_FIELDS = ("method", "scene", "ade_m", "fde_m", "n_trajectories", "n_windows", "games",
+              "converged_fraction", "mean_iterations")
+
+
+def rows_to_csv(rows: list[dict]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=CSV_FIELDS, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+def rows_to_markdown(rows: list[dict], scenes: list[str], params: ModelParams) -> str:
+    cols = scenes + ["AVG"]
+    by = {(r["method"], r["scene"]): r for r in rows}
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    lines = ["# Pedestrian prediction on the ETH/UCY benchmark (ADE / FDE, metres)", "",
+             "Protocol: Social-GAN test windows — 8 observed + 12 predicted steps of 0.4 s, every start "
+             "frame, pedestrians present in all 20 frames, windows with at least two of them; ADE = mean "
+             "displacement over the 12 predicted steps, FDE = at the last one; AVG = unweighted mean over "
+             "the five scenes.  Deterministic predictors, one prediction each.", "",
+             f"GT model: Δt = {params.dt_s} s, T = {params.horizon_steps}, β = {params.beta_m} m, "
+             "linear interpolation to the benchmark times, all pedestrians present at the last observed "
+             "frame in the game, no static obstacles.", "",
+             "| method | " + " | ".join(c.upper() for c in cols) + " |",
+             "|---|" + "---|" * len(cols)]
+    for m in methods:
+        cells = [f"{by[(m, c)]['ade_m']:.2f}/{by[(m, c)]['fde_m']:.2f}" for c in cols]
+        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    lines += ["", f"Published constant velocity for comparison ({PUBLISHED_CV_SOURCE}): "
+              "1.00/2.23, 0.32/0.62, 0.52/1.17, 0.43/0.96, 0.33/0.73, AVG 0.52/1.14.", ""]
+    for m in methods:
+        if (m, scenes[0]) in by and "converged_fraction" in by[(m, scenes[0])]:
+            conv = ", ".join(f"{c} {by[(m, c)]['converged_fraction']:.3f}" for c in scenes)
+            lines.append(f"- {m}: fraction of games that converged (Nash equilibrium within "
+                         f"{params.max_iterations} sweeps): {conv}.")
+    return "\n".join(lines) + "\n"
+
+
+# --- figure --------------------------------------------------------------------------------
+
+def pick_window(bf: BenchmarkFile, params: ModelParams, *, min_peds: int = 4, max_peds: int = 8):
+    """A deterministic, interesting window: the first with 4–8 pedestrians where the game changes a plan."""
+    for w in bf.windows():
+        if not (min_peds <= len(w.ped_ids) <= max_peds):
+            continue
+        g = game_at_frame(bf, w.obs_frame_index, params, solve_perspective)
+        if g.n_colliding >= 2:
+            return w, g
+    w = max(bf.windows(), key=lambda w: len(w.ped_ids))
+    return w, game_at_frame(bf, w.obs_frame_index, params, solve_perspective)
+
+
+def figure_fig7(dest, params: ModelParams) -> None:
+    """Fig. 7-like: for a zara1 and a univ (students003) window, real (left) vs model (right)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    picks = [("zara1", load_benchmark("zara1")[0]), ("univ / students003", load_benchmark("univ")[1])]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 10))
+    times = STEP_S * np.arange(1, PRED_LEN + 1)
+    for row, (name, bf) in enumerate(picks):
+        w, g = pick_window(bf, params)
+        colors = plt.cm.tab10(np.arange(len(w.ped_ids)) % 10)
+        for col, title in enumerate(("real", "model (GT, Alg. 1)")):
+            ax = axes[row, col]
+            for k, pid in enumerate(w.ped_ids):
+                obs, fut = w.xy[k, :OBS_LEN], w.xy[k, OBS_LEN:]
+                ax.plot(obs[:, 0], obs[:, 1], "-", color="0.6", lw=1.5)
+                if col == 0:
+                    tr = np.vstack([obs[-1:], fut])
+                    ax.plot(tr[:, 0], tr[:, 1], "-o", color=colors[k], ms=3, lw=2)
+                else:
+                    pr = np.vstack([obs[-1:], interpolate_path(g.paths[int(pid)], params.dt_s, times)])
+                    ax.plot(pr[:, 0], pr[:, 1], "-o", color=colors[k], ms=3, lw=2)
+                    ax.plot(g.paths[int(pid)][:, 0], g.paths[int(pid)][:, 1], "s", color=colors[k], ms=5,
+                            mfc="none")
+                ax.plot(obs[-1, 0], obs[-1, 1], "o", color="k", ms=4)
+            ax.set_title(f"{name}, frames {int(w.frames[0])}–{int(w.frames[-1])}: {title}")
+            ax.set_aspect("equal")
+            ax.set_xlabel("x (m)"); ax.set_ylabel("y (m)")
+        lo = np.nanmin(w.xy.reshape(-1, 2), axis=0) - 1
+        hi = np.nanmax(w.xy.reshape(-1, 2), axis=0) + 1
+        for ax in axes[row]:
+            ax.set_xlim(lo[0], hi[0]); ax.set_ylim(lo[1], hi[1])
+    fig.suptitle("Real vs game-theoretic model trajectories (grey: 3.2 s observed; colour: next 4.8 s;\n"
+                 "squares: the model's 1.2 s steps)", fontsize=11)
+    fig.tight_layout()
+    with atomic_path(dest) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+
+
+# --- CLI -----------------------------------------------------------------------------------
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m pipeline validate", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--build", default=None, help="build folder (default: build/)")
+    parser.add_argument("--scenes", default=",".join(BENCHMARK_SCENES),
+                        help="comma-separated benchmark scenes (default: all five)")
+    parser.add_argument("--methods", default=",".join(METHODS),
+                        help=f"comma-separated methods from: {', '.join(METHODS)}")
+    parser.add_argument("--max-windows", type=int, default=None,
+                        help="evaluate only the first N windows of each file (quick checks)")
+    parser.add_argument("--no-figure", action="store_true", help="skip the Fig. 7-like figure")
+    args = parser.parse_args(argv)
+    from pipeline.errors import InputError
+    scenes = [s for s in args.scenes.split(",") if s]
+    for s in scenes:
+        if s not in BENCHMARK_SCENES:
+            raise InputError(f"unknown scene {s!r}; choose from {', '.join(BENCHMARK_SCENES)}", field="--scenes")
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    for m in methods:
+        if m not in METHODS:
+            raise InputError(f"unknown method {m!r}; choose from {', '.join(METHODS)}", field="--methods")
+    params = load_params()
+    results = [evaluate_scene(s, params, methods, progress=sys.stderr.isatty(), max_frames=args.max_windows)
+               for s in scenes]
+    rows = table_rows(results, methods)
+    out = build_dir(args.build) / "validation"
+    if not args.no_figure:
+        figure_fig7(out / "fig7_validation.png", params)
+    write_text(out / "ade_fde.md", rows_to_markdown(rows, scenes, params))
+    write_text(out / "ade_fde.csv", rows_to_csv(rows))
+    for r in rows:
+        if r["scene"] == "AVG":
+            print(f"{r['method']:<12} AVG ADE {r['ade_m']:.3f} FDE {r['fde_m']:.3f}", file=sys.stderr)
+    print(out / "ade_fde.csv")
+    return 0
+
+
+if __name__ == "__main__":
+    from pipeline.errors import run_cli
+    sys.exit(run_cli(main, sys.argv[1:]))
