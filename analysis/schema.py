@@ -14,6 +14,9 @@ An export is two CSV files plus the researcher-only video key:
     Cells that do not apply are empty.
 ``key.csv`` (from the renderer)
     ``video_id,condition,experiment,set,target_agent`` with set ∈ part2 | part3 | training.
+``arrows.csv`` beside the key (optional, from the renderer)
+    ``video_id,arrow,agent_id``; when present, ``weird_agent`` must be an arrow of the video
+    and ``weird_agent_is_robot`` must agree with it (agent ``ROBOT_ID`` is the robot).
 
 :func:`validate_export` returns one :class:`Problem` per problem (file, row, column, message);
 ``row`` is the 1-based line number in the file (the header is line 1).  :func:`load_export`

@@ -86,7 +86,24 @@ class Panel:
 
 
 def build_panel(responses: pd.DataFrame, participant_ids) -> Panel:
-    """Arrange long-format responses (export v1 columns) into :class:`Panel` arrays."""
+    """Arrange long-format responses (export v1 columns) into :class:`Panel` arrays.
+
+    Parameters
+    ----------
+    responses : pandas.DataFrame
+        Export v1 response columns, numeric answers as float (NaN where a cell is empty).
+    participant_ids : sequence of str
+        The participants to keep, in the order that defines ``Panel.row``.
+
+    Returns
+    -------
+    Panel
+
+    Raises
+    ------
+    ValueError
+        A kept trial lacks the answer its question needs.
+    """
     pids = np.asarray(list(participant_ids))
     r = responses.copy()
     r["weird_robot"] = ((r["weird"] == 1) & (r["weird_agent_is_robot"] == 1)).astype(float)
@@ -118,7 +135,21 @@ def _groups(panel: Panel, q: str, rows=None) -> dict:
 
 # --------------------------------------------------------------------------- tests on one sample
 def run_tests(groups_by_q: dict, *, posthoc: str = "dunn") -> dict:
-    """All tests on one sample.  Returns ``{q: {test_name: result}}`` (result objects)."""
+    """All tests on one sample.
+
+    Parameters
+    ----------
+    groups_by_q : dict
+        ``{question: {condition: values}}`` as built by ``_groups``.
+    posthoc : {"dunn", "mann_whitney"}
+        Post-hoc after Kruskal–Wallis (both Bonferroni-adjusted).
+
+    Returns
+    -------
+    dict
+        ``{question: {test_name: result object}}`` with ``levene_mean``, ``brown_forsythe``
+        and either ``mann_whitney`` (question ID) or ``kruskal_wallis`` + ``posthoc``.
+    """
     out = {}
     for q, g in groups_by_q.items():
         arrs = list(g.values())
@@ -171,7 +202,20 @@ def summarise_p(p: np.ndarray) -> dict:
 
 # --------------------------------------------------------------------------- descriptives
 def rates(panel: Panel, rows=None) -> dict:
-    """Percentages and means the paper quotes (+ naturalness % per Likert level)."""
+    """Percentages and means the paper quotes (+ naturalness % per Likert level).
+
+    Parameters
+    ----------
+    panel : Panel
+    rows : array of int, optional
+        Indices of the participants to use (a bootstrap draw); default all.
+
+    Returns
+    -------
+    dict
+        ``weird_pct``, ``weird_robot_pct``, ``judged_human_pct`` (percent of trials per
+        condition), ``naturalness_mean`` and ``naturalness_level_pct`` (per Likert level).
+    """
     g = {q: _groups(panel, q, rows) for q in QUESTIONS}
     return {
         "weird_pct": {c: 100 * float(np.mean(v)) for c, v in g["WM"].items()},

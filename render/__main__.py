@@ -30,8 +30,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--training-seconds", type=float, default=videos.TRAINING_SECONDS,
                    help="length of each training clip (default: %(default)s)")
     p.add_argument("--training-scene", default=None,
-                   help="scene of the training clips (default: the first experiment scene "
-                        "with a reference image)")
+                   help="scene of the training clips (default: the scene most experiments use, "
+                        "among those with a reference image)")
     p.add_argument("--no-webm", action="store_true", help="skip the VP9/WebM copies")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p.parse_args(argv)

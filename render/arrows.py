@@ -118,8 +118,20 @@ def rgb_to_i420(frame: np.ndarray) -> np.ndarray:
 
 
 def i420_to_rgb(buf: np.ndarray) -> np.ndarray:
-    """Planar yuv420p (H·3/2, W) → RGB (H, W, 3) uint8."""
-    return cv2.cvtColor(np.ascontiguousarray(buf), cv2.COLOR_YUV2RGB_I420)
+    """Planar yuv420p (H·3/2, W) → RGB (H, W, 3) uint8, chroma upsampled bilinearly.
+
+    (OpenCV's YUV2RGB_I420 repeats each chroma sample over its 2×2 block.)  Used for
+    contact sheets and tests only, so plain float maths is fine.
+    """
+    y, u, v = _planes(np.ascontiguousarray(buf))
+    h, w = y.shape
+    up = [cv2.resize(c, (w, h), interpolation=cv2.INTER_LINEAR).astype(np.float32) - 128.0
+          for c in (u, v)]
+    luma = np.float32(1.164) * (y.astype(np.float32) - 16.0)
+    rgb = np.stack([luma + np.float32(1.596) * up[1],
+                    luma - np.float32(0.392) * up[0] - np.float32(0.813) * up[1],
+                    luma + np.float32(2.017) * up[0]], axis=-1)
+    return cv2.convertScaleAbs(np.clip(rgb, 0, 255))  # rounds and saturates to uint8
 
 
 def _planes(buf: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -10,8 +10,9 @@
 3. Writes ``BUILD/bench/render.json``: times, their ratio (target ≤ 1.5), peak memory
    (target < 1 GB), frame counts and file sizes.
 
-Without runs in BUILD (``make simulate`` not done), ``--synthetic`` benches a synthetic
-build of the same shape instead (21 runs + training, 15 s at 25 fps, 720×576).
+Without the runs in BUILD (``make simulate`` not done), or with ``--synthetic``, it benches a
+synthetic build of the same shape instead (21 runs + training clips, 15 s at 25 fps,
+720×576), and the JSON's ``source`` says so.
 """
 from __future__ import annotations
 
@@ -29,8 +30,8 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from pipeline.atomic import write_text
-from pipeline.errors import InputError, run_cli
-from pipeline.paths import build_dir
+from pipeline.errors import run_cli
+from pipeline.paths import CONDITIONS, build_dir
 
 RATIO_TARGET = 1.5
 MEMORY_TARGET_MB = 1024.0
@@ -105,10 +106,19 @@ def _run_all(commands: list[list[str]], jobs: int) -> float:
 def _synthetic_build(root: Path) -> tuple[list[str], object]:
     from render import synthetic
 
-    scene = synthetic.make_scene(root, n_frames=9000)
-    start = synthetic.selected_window(scene, 376)[0]
-    exps = {f"exp{i + 1}": (start + 300 * i, start + 300 * i + 375) for i in range(7)}
-    synthetic.write_runs(root, scene, exps)
+    import numpy as np
+
+    n_frames = 6000
+    scene = synthetic.make_scene(root, n_frames=n_frames)
+    # seven 15-s windows, each starting when its selected pedestrian enters the image,
+    # spread over the recording (leaving room at the end for the training window)
+    ids = np.unique(scene.tracks["agent_id"])
+    windows = {int(a): synthetic.selected_window(scene, 376, selected=int(a)) for a in ids}
+    usable = sorted((w[0], a) for a, w in windows.items() if w[1] < n_frames - 600)
+    picks = [usable[int(i)][1] for i in np.linspace(0, len(usable) - 1, 7).round()]
+    chosen = {f"exp{i + 1}": a for i, a in enumerate(picks)}
+    exps = {e: windows[a] for e, a in chosen.items()}
+    synthetic.write_runs(root, scene, exps, selected=chosen)
     return list(exps), (lambda sid, b: scene)
 
 
@@ -120,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--build", default=None, help="build folder (default: build/)")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: every core)")
     p.add_argument("--synthetic", action="store_true",
-                   help="bench a synthetic build of the study's shape (no runs needed)")
+                   help="bench a synthetic build of the study's shape (automatic when runs are missing)")
     args = p.parse_args(argv)
     build = build_dir(args.build)
     jobs = args.jobs or os.cpu_count() or 1
@@ -128,15 +138,19 @@ def main(argv: list[str] | None = None) -> int:
     scratch = Path(tempfile.mkdtemp(prefix=".render_bench.", dir=build / "bench"))
     try:
         kwargs = {}
-        if args.synthetic:
+        experiments = videos.experiment_ids()
+        missing = [f"{c}/{e}" for c in CONDITIONS for e in experiments
+                   if not (build / "runs" / c / e / "run.json").is_file()]
+        synthetic = args.synthetic or bool(missing)
+        if synthetic:
+            if missing and not args.synthetic:
+                print(f"render.bench: {len(missing)} runs missing under {build / 'runs'} "
+                      f"(e.g. {missing[0]}): benching a synthetic build of the same shape",
+                      file=sys.stderr)
             src = scratch / "build"
             experiments, kwargs["scene_loader"] = _synthetic_build(src)
         else:
             src = build
-            if not (build / "runs").is_dir():
-                raise InputError("no runs (run `make simulate`, or pass --synthetic)",
-                                 path=build / "runs")
-            experiments = videos.experiment_ids()
         out = scratch / "videos"
         print(f"render.bench: rendering with {jobs} workers …", file=sys.stderr)
         with PeakMemory() as mem:
@@ -169,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
             by_set.setdefault(r["set"], []).append(r["bytes"]["mp4"] + r["bytes"]["webm"])
         result = {
             "what": "render all survey videos vs ffmpeg alone encoding the same frames",
-            "source": "synthetic build" if args.synthetic else str(build),
+            "source": "synthetic build (runs missing or --synthetic)" if synthetic else str(build),
             "jobs": jobs, "cpu_count": os.cpu_count(),
             "n_videos": summary["n_videos"], "n_frames": summary["n_frames"],
             "frame_sizes": sorted({f"{w}x{h}" for w, h in sizes}),

@@ -177,8 +177,10 @@ def probe(path: str | Path) -> Probe:
 
 def decode_frames(path: str | Path, width: int, height: int) -> np.ndarray:
     """Decode a whole video to RGB, shape (N, height, width, 3) uint8."""
+    # interpolate chroma like a browser does (ffmpeg's fast yuv→rgb path repeats samples)
     proc = subprocess.run([ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-nostdin",
-                           "-i", str(path), "-f", "rawvideo", "-pix_fmt", "rgb24", "pipe:1"],
+                           "-i", str(path), "-sws_flags", "bilinear+full_chroma_int+accurate_rnd",
+                           "-f", "rawvideo", "-pix_fmt", "rgb24", "pipe:1"],
                           capture_output=True)
     if proc.returncode != 0:
         raise EncodeError(f"{path}: cannot decode: {proc.stderr.decode(errors='replace')[-200:]}")

@@ -7,6 +7,7 @@ naming the file, the line and the field, raised before any video is written.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -73,12 +74,10 @@ def _read_tracks(path: Path) -> pd.DataFrame:
     try:
         raw = pd.read_csv(path, dtype=str, keep_default_na=False)
     except (pd.errors.ParserError, UnicodeDecodeError) as err:
-        line = None
-        text = str(err)
-        if "line" in text:
-            digits = [int(t) for t in text.replace(",", " ").split() if t.isdigit()]
-            line = digits[-1] if digits else None
-        raise InputError(f"malformed CSV: {text.splitlines()[0]}", path=path, line=line) from None
+        text = str(err).strip()
+        m = re.search(r"line (\d+)", text)
+        raise InputError(f"malformed CSV: {text.splitlines()[0] if text else type(err).__name__}",
+                         path=path, line=int(m.group(1)) if m else None) from None
     except pd.errors.EmptyDataError:
         raise InputError("empty file", path=path) from None
     missing = [c for c in TRAJECTORY_COLUMNS if c not in raw.columns]

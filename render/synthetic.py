@@ -87,22 +87,23 @@ def make_scene(build: str | Path, *, scene_id: str = "synth", width: int = 720,
 
 
 def write_runs(build: str | Path, scene: Scene, experiments: dict[str, tuple[int, int]], *,
-               selected: int = SELECTED_ID, robot_slowdown: float = 0.8) -> None:
+               selected: int | dict[str, int] = SELECTED_ID, robot_slowdown: float = 0.8) -> None:
     """Write ``BUILD/runs/<C>/<exp>/{trajectories.csv,run.json}`` for every condition.
 
-    HO replays the scene with ``selected`` as target.  GT/VFH remove ``selected`` and add the
-    robot (``ROBOT_ID``) on its path, slower by ``robot_slowdown`` (its arrow must look the
-    same as any other; only its motion differs).
+    HO replays the scene with ``selected`` (one id, or one per experiment) as target.
+    GT/VFH remove it and add the robot (``ROBOT_ID``) on its path, slower by
+    ``robot_slowdown`` (its arrow must look the same as any other; only its motion differs).
     """
     tracks = scene.tracks
-    sel = tracks[tracks["agent_id"] == selected].sort_values("frame")
     for exp, (start, end) in experiments.items():
+        chosen = selected[exp] if isinstance(selected, dict) else selected
+        sel = tracks[tracks["agent_id"] == chosen].sort_values("frame")
         for cond in CONDITIONS:
             win = tracks[(tracks["frame"] >= start) & (tracks["frame"] <= end)].copy()
-            win["is_target"] = (win["agent_id"] == selected).astype(int)
-            target = selected
+            win["is_target"] = (win["agent_id"] == chosen).astype(int)
+            target = chosen
             if cond != "HO":
-                win = win[win["agent_id"] != selected]
+                win = win[win["agent_id"] != chosen]
                 f0 = int(sel["frame"].iloc[0])
                 # the robot follows the selected pedestrian's path, more slowly
                 s = np.arange(0, (len(sel) - 1) / robot_slowdown + 1)

@@ -286,7 +286,11 @@ def plan_videos(build: Path, *, experiments: list[str], id_key: str,
                           for k, a in enumerate(agents))
 
     # Training clips first: the survey shows them in key order (image → faded → grey).
-    candidates = [training_scene] if training_scene else list(dict.fromkeys(r.scene for r in runs))
+    # Default scene: the one most experiments use (ties: first in experiment order), so the
+    # training clips look like the test clips; it must have a reference photo.
+    order = list(dict.fromkeys(r.scene for r in runs))
+    counts = {s: sum(r.scene == s for r in runs) for s in order}
+    candidates = [training_scene] if training_scene else sorted(order, key=lambda s: -counts[s])
     chosen = next((s for s in candidates if scene(s).reference_image), None)
     if chosen is None:
         raise InputError(f"none of the scenes {candidates} has a reference image for the "

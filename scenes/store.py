@@ -27,7 +27,7 @@ from pipeline.errors import InputError
 from scenes.base import TRACK_COLUMNS, ObstacleMap, Scene
 from scenes.obstacles import distance_field
 
-#: Decimal places written for positions (0.1 mm) and times.
+#: Decimal places written for positions (1 µm) and times (1 µs).
 XY_DECIMALS = 6
 
 

@@ -39,17 +39,24 @@ def serve_main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     import uvicorn
 
-    from .app import create_app
+    from .app import create_app, require_site
     from .db import Store
     from .study import load_study
 
     build = build_dir(args.build)
-    token = os.environ.get("TURINGWALK_EXPORT_TOKEN")
+    token, where = os.environ.get("TURINGWALK_EXPORT_TOKEN"), None
     if args.export_token_file:
-        token = Path(args.export_token_file).read_text().strip()
+        where = Path(args.export_token_file)
+        try:
+            token = where.read_text(encoding="utf-8").strip()
+        except (OSError, UnicodeDecodeError) as err:
+            raise InputError(f"cannot read the export token: {err.__class__.__name__}", path=where,
+                             field="--export-token-file") from None
     if token is not None and len(token) < 16:
-        raise InputError("export token must be at least 16 characters", field="export token")
+        raise InputError("export token must be at least 16 characters", path=where, line=1 if where else None,
+                         field="--export-token-file" if where else "TURINGWALK_EXPORT_TOKEN")
     study = load_study(build / "videos", need_files=False)
+    require_site(build / "survey")  # before the DB file is created: a failed start leaves nothing behind
     store = Store(args.db, study, seed=args.seed, synchronous=args.synchronous)
     app = create_app(study, store, build / "survey", export_token=token)
     uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level, server_header=False,

@@ -37,6 +37,10 @@ from starlette.responses import JSONResponse, Response
 from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
+# the value domains of export format v1 (what the server accepts is what the export may hold)
+from analysis.schema import AGE_RANGE, EXPERIENCE_RANGE, GENDERS, NATURALNESS_RANGE
+from pipeline.errors import InputError
+
 from .db import Store
 from .export import export_tables
 from .study import Study, nearest_arrow
@@ -45,8 +49,6 @@ from .study import Study, nearest_arrow
 MAX_BODY = 2048
 #: Events (blur/focus/…) accepted per participant; more is abuse, not attention lapses.
 MAX_EVENTS = 2000
-GENDERS = ("female", "male", "other", "prefer_not_to_say")
-AGE_RANGE = (16, 100)
 EVENT_TYPES = ("blur", "focus", "fullscreenenter", "fullscreenexit", "hidden", "visible", "video_paused",
                "video_stalled")
 TOKEN_RE = re.compile(r"^[A-Za-z0-9_-]{43}$")
@@ -162,6 +164,8 @@ async def read_json(request: Request, allowed: set[str]) -> dict:
         data = json.loads(body.decode("utf-8"), object_pairs_hook=_no_dupes, parse_constant=_bad_constant)
     except (UnicodeDecodeError, json.JSONDecodeError):
         raise ApiError(400, "body is not valid JSON") from None
+    except RecursionError:  # "[[[[…" fits in MAX_BODY yet nests past the parser's recursion limit
+        raise ApiError(400, "JSON nested too deeply") from None
     if not isinstance(data, dict):
         raise ApiError(422, "body must be a JSON object")
     unknown = sorted(set(data) - allowed)
@@ -246,7 +250,7 @@ class SurveyApp:
         if d.get("gender") not in GENDERS:
             raise ApiError(422, f"must be one of {', '.join(GENDERS)}", field="gender")
         age = get_int(d, "age", *AGE_RANGE)
-        exp = get_int(d, "robotics_experience", 1, 5)
+        exp = get_int(d, "robotics_experience", *EXPERIENCE_RANGE)
         if not self.store.set_demographics(p["seq"], d["gender"], age, exp):
             raise ApiError(409, "demographics already recorded")
         return SafeJSON({"ok": True})
@@ -303,7 +307,7 @@ class SurveyApp:
                 if k in d:
                     raise ApiError(422, "not a part-3 field", field=k)
             v["judged_human"] = get_int(d, "judged_human", 0, 1)
-            v["naturalness"] = get_int(d, "naturalness", 1, 5)
+            v["naturalness"] = get_int(d, "naturalness", *NATURALNESS_RANGE)
         old = answers.get((part, position))
         if old is not None:
             same = all(old[k] == v.get(k) for k in ("weird", "weird_agent", "judged_human", "naturalness"))
@@ -341,13 +345,17 @@ class SurveyApp:
                         headers={"content-disposition": f'attachment; filename="{name}"'})
 
 
-def create_app(study: Study, store: Store, site: str | Path, *, export_token: str | None = None) -> Starlette:
-    """The ASGI app: API routes plus the static site (nothing outside ``site`` is served)."""
+def require_site(site: str | Path) -> Path:
+    """``site`` if it holds a built survey, else an :class:`InputError` naming the missing file."""
     site = Path(site)
     if not (site / "index.html").is_file():
-        from pipeline.errors import InputError
-
         raise InputError("site not built (run `python -m survey build --build BUILD`)", path=site / "index.html")
+    return site
+
+
+def create_app(study: Study, store: Store, site: str | Path, *, export_token: str | None = None) -> Starlette:
+    """The ASGI app: API routes plus the static site (nothing outside ``site`` is served)."""
+    site = require_site(site)
     s = SurveyApp(study, store, site, export_token=export_token)
 
     def wrap(fn):

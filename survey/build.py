@@ -51,10 +51,14 @@ def npm_install(build: Path, *, npm: str = "npm") -> Path:
     work.mkdir(parents=True, exist_ok=True)
     for f in ("package.json", "package-lock.json"):
         shutil.copyfile(WEB / f, work / f)
-    proc = subprocess.run([npm, "ci", "--ignore-scripts", "--no-audit", "--no-fund", "--loglevel=error"],
+    # --prefer-offline: packages already in npm's cache (integrity-checked against the lock) are not
+    # re-fetched, so a rebuild works without the registry; no scripts run, nothing is written to WEB
+    proc = subprocess.run([npm, "ci", "--prefer-offline", "--ignore-scripts", "--no-audit", "--no-fund",
+                           "--update-notifier=false", "--loglevel=error"],
                           cwd=work, capture_output=True, text=True)
     if proc.returncode != 0:
-        raise InputError(f"npm ci failed: {proc.stderr.strip().splitlines()[-1:]}", path=lock)
+        last = (proc.stderr.strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
+        raise InputError(f"npm ci failed: {last}", path=lock)
     stamp.write_text(digest)
     return work / "node_modules"
 

@@ -84,17 +84,20 @@ class Store:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.study, self.seed = study, seed
         self._orders: dict[int, dict[int, list[str]]] = {}
-        self.con = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
-        self.con.row_factory = sqlite3.Row
-        self.con.execute("PRAGMA journal_mode=WAL")
         if synchronous not in ("NORMAL", "FULL"):
             raise ValueError("synchronous must be NORMAL or FULL")
-        # WAL + NORMAL: a commit survives a crash of the server process (or a closed browser);
-        # FULL also survives power loss, at one fsync per answer.
-        self.con.execute(f"PRAGMA synchronous={synchronous}")
-        self.con.execute("PRAGMA foreign_keys=ON")
-        self.con.execute("PRAGMA busy_timeout=5000")
-        self.con.executescript(SCHEMA)
+        try:
+            self.con = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
+            self.con.row_factory = sqlite3.Row
+            self.con.execute("PRAGMA journal_mode=WAL")
+            # WAL + NORMAL: a commit survives a crash of the server process (or a closed browser);
+            # FULL also survives power loss, at one fsync per answer.
+            self.con.execute(f"PRAGMA synchronous={synchronous}")
+            self.con.execute("PRAGMA foreign_keys=ON")
+            self.con.execute("PRAGMA busy_timeout=5000")
+            self.con.executescript(SCHEMA)
+        except sqlite3.DatabaseError as err:  # e.g. --db names a folder or a file that is not SQLite
+            raise InputError(f"cannot use as survey database: {err}", path=self.path, field="--db") from None
         self._bind_study()
 
     def _bind_study(self) -> None:

@@ -11,20 +11,20 @@ out (counted on stderr).  Blur/focus and other events go to ``events.csv`` besid
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import io
 import sys
 from pathlib import Path
 
+# the column lists of format v1 live with its validator: one definition for writer and reader
+from analysis.schema import PARTICIPANT_COLUMNS, RESPONSE_COLUMNS, ROBOT_CONDITIONS
 from pipeline.atomic import atomic_path
-from pipeline.errors import run_cli
+from pipeline.errors import InputError, run_cli
 
 from .db import open_readonly
 from .study import Study
 
-PARTICIPANT_COLUMNS = ("participant_id", "gender", "age", "robotics_experience", "completed")
-RESPONSE_COLUMNS = ("participant_id", "part", "position", "video_id", "condition", "weird", "weird_agent",
-                    "weird_agent_is_robot", "judged_human", "naturalness")
 EVENT_COLUMNS = ("participant_id", "type", "part", "position", "t_ms", "server_time")
 
 
@@ -32,16 +32,23 @@ def _cell(v) -> str:
     return "" if v is None else str(v)
 
 
-def response_row(study: Study, pid: str, r) -> list[str]:
-    """One responses.csv row from an answers row (pure apart from the study lookup)."""
+def response_row(study: Study, pid: str, r) -> dict[str, str]:
+    """One responses.csv row (column → cell) from an answers row (pure apart from the study lookup)."""
     cond = study.condition[r["video_id"]]
-    is_robot = None
-    if r["part"] == 2 and r["weird"] == 1 and cond in ("GT", "VFH"):
-        is_robot = int(study.is_robot(r["video_id"], r["weird_agent"]))
-    weird_agent = r["weird_agent"] if r["part"] == 2 and r["weird"] == 1 else None
-    return [pid, str(r["part"]), str(r["position"]), r["video_id"], cond,
-            _cell(r["weird"] if r["part"] == 2 else None), _cell(weird_agent), _cell(is_robot),
-            _cell(r["judged_human"] if r["part"] == 3 else None), _cell(r["naturalness"] if r["part"] == 3 else None)]
+    part2, part3 = r["part"] == 2, r["part"] == 3
+    weird = part2 and r["weird"] == 1
+    is_robot = int(study.is_robot(r["video_id"], r["weird_agent"])) if weird and cond in ROBOT_CONDITIONS else None
+    return {"participant_id": pid, "part": str(r["part"]), "position": str(r["position"]),
+            "video_id": r["video_id"], "condition": cond,
+            "weird": _cell(r["weird"] if part2 else None), "weird_agent": _cell(r["weird_agent"] if weird else None),
+            "weird_agent_is_robot": _cell(is_robot),
+            "judged_human": _cell(r["judged_human"] if part3 else None),
+            "naturalness": _cell(r["naturalness"] if part3 else None)}
+
+
+def _ordered(row: dict[str, str], columns: tuple[str, ...]) -> list[str]:
+    """Cells in the schema's column order (a column the writer does not know fails loudly)."""
+    return [row[c] for c in columns]
 
 
 def export_tables(con, study: Study) -> tuple[str, str, str, int]:
@@ -58,11 +65,13 @@ def export_tables(con, study: Study) -> tuple[str, str, str, int]:
             skipped += 1
             continue
         pids[p["seq"]] = p["participant_id"]
-        pw.writerow([p["participant_id"], p["gender"], p["age"], p["robotics_experience"],
-                     "true" if p["completed_at"] is not None else "false"])
+        pw.writerow(_ordered({"participant_id": p["participant_id"], "gender": p["gender"], "age": str(p["age"]),
+                              "robotics_experience": str(p["robotics_experience"]),
+                              "completed": "true" if p["completed_at"] is not None else "false"},
+                             PARTICIPANT_COLUMNS))
     for r in con.execute("SELECT * FROM answers ORDER BY seq, part, position"):
         if r["seq"] in pids:
-            rw.writerow(response_row(study, pids[r["seq"]], r))
+            rw.writerow(_ordered(response_row(study, pids[r["seq"]], r), RESPONSE_COLUMNS))
     for e in con.execute("SELECT * FROM events ORDER BY id"):
         if e["seq"] in pids:
             ew.writerow([pids[e["seq"]], e["type"], _cell(e["part"]), _cell(e["position"]), _cell(e["t_ms"]),
@@ -74,14 +83,21 @@ def export_db(db: str | Path, out: str | Path) -> int:
     """Write participants.csv, responses.csv and events.csv into ``out`` (atomically)."""
     con, study, _ = open_readonly(db)
     try:
+        # one read transaction: a consistent snapshot even while `survey serve` keeps writing
+        con.execute("BEGIN")
         ptxt, rtxt, etxt, skipped = export_tables(con, study)
+        con.rollback()
     finally:
         con.close()
     out = Path(out)
-    # texts are complete in memory before any file is touched; each file is replaced atomically
-    for name, text in (("participants.csv", ptxt), ("responses.csv", rtxt), ("events.csv", etxt)):
-        with atomic_path(out / name) as tmp:
-            tmp.write_text(text, encoding="utf-8")
+    # texts are complete in memory before any file is touched; all three are written to temporary
+    # files first and renamed together at the end, so a failure never leaves a mixed export behind
+    try:
+        with contextlib.ExitStack() as stack:
+            for name, text in (("participants.csv", ptxt), ("responses.csv", rtxt), ("events.csv", etxt)):
+                stack.enter_context(atomic_path(out / name)).write_text(text, encoding="utf-8")
+    except OSError as err:  # e.g. --out names a file, or a folder we may not write
+        raise InputError(f"cannot write the export: {err.strerror or err}", path=out, field="--out") from None
     return skipped
 
 

@@ -25,7 +25,7 @@ def running_server(app, *, port: int | None = None) -> Iterator[str]:
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
-    deadline = time.monotonic() + 20
+    deadline = time.monotonic() + 120  # a hang guard for a busy machine, not a performance limit
     while not server.started:
         if time.monotonic() > deadline or not thread.is_alive():
             raise RuntimeError("survey server did not start")

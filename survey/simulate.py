@@ -220,6 +220,8 @@ def simulate(key: pd.DataFrame, n_participants: int, *, rng: np.random.Generator
     model = model or ResponseModel()
     if n_participants < 1:
         raise ValueError("n_participants must be >= 1")
+    if not 0.0 <= model.incomplete_rate < 1.0:
+        raise ValueError(f"incomplete_rate must be in [0, 1), got {model.incomplete_rate}")
     cal = calibrate(model)
     sets = _key_sets(key)
     n_drop = int(round(model.incomplete_rate * n_participants))
@@ -410,6 +412,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.participants < 1:
         raise InputError("must be >= 1", field="--participants")
+    if args.incomplete_rate is not None and not 0.0 <= args.incomplete_rate < 1.0:
+        raise InputError(f"must be in [0, 1), got {args.incomplete_rate}",
+                         field="--incomplete-rate")
     key = read_key(args.key)
     kw = {} if args.incomplete_rate is None else {"incomplete_rate": args.incomplete_rate}
     model = ResponseModel.null(**kw) if args.null else ResponseModel(**kw)

@@ -18,14 +18,14 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+# the key's and arrows' columns and sets: one definition, beside the export validator that reads them too
+from analysis.schema import ARROW_COLUMNS, KEY_COLUMNS
+from analysis.schema import KEY_SETS as SETS
 from pipeline.errors import InputError
 from pipeline.paths import CONDITIONS, ROBOT_ID
 
 #: Video ids appear in URLs and HTML: restrict them to a harmless alphabet.
 VIDEO_ID_RE = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
-SETS = ("part2", "part3", "training")
-KEY_COLUMNS = ("video_id", "condition", "experiment", "set", "target_agent")
-ARROW_COLUMNS = ("video_id", "arrow", "agent_id")
 #: Both encodings are offered; the browser plays the first one it supports.
 VIDEO_EXTS = ("mp4", "webm")
 
@@ -133,10 +133,28 @@ def _read_csv(path: Path, columns: tuple[str, ...]) -> list[tuple[int, dict]]:
         raise InputError("file not found (run `python -m render --build BUILD` first)", path=path)
     with path.open(newline="", encoding="utf-8") as f:
         reader = csv.DictReader(f)
-        missing = [c for c in columns if c not in (reader.fieldnames or [])]
+        header = reader.fieldnames or []
+        missing = [c for c in columns if c not in header]
         if missing:
             raise InputError(f"missing column(s) {missing}", path=path, line=1, field=missing[0])
-        return [(i + 2, row) for i, row in enumerate(reader)]
+        rows = []
+        for row in reader:
+            line = reader.line_num  # the file's line (blank lines are skipped by the reader)
+            if None in row:
+                raise InputError(f"{len(row[None])} more field(s) than the header", path=path, line=line,
+                                 field=header[-1])
+            short = [c for c in header if row[c] is None]
+            if short:
+                raise InputError("fewer fields than the header", path=path, line=line, field=short[0])
+            rows.append((line, row))
+        return rows
+
+
+def _int_cell(row: dict, column: str, path: Path, line: int) -> int:
+    try:
+        return int(row[column])
+    except ValueError:
+        raise InputError(f"must be an integer, got {row[column]!r}", path=path, line=line, field=column) from None
 
 
 def load_study(videos_dir: str | Path, *, need_files: bool = True) -> Study:
@@ -177,10 +195,10 @@ def load_study(videos_dir: str | Path, *, need_files: bool = True) -> Study:
         vid = row["video_id"]
         if vid not in condition and vid not in training:
             raise InputError(f"video id {vid!r} not in key.csv", path=arrows_path, line=line, field="video_id")
-        try:
-            arrow_agent[(vid, int(row["arrow"]))] = int(row["agent_id"])
-        except ValueError:
-            raise InputError("arrow and agent_id must be integers", path=arrows_path, line=line, field="arrow") from None
+        arrow, agent = (_int_cell(row, c, arrows_path, line) for c in ("arrow", "agent_id"))
+        if (vid, arrow) in arrow_agent:
+            raise InputError(f"arrow {arrow} of {vid} listed twice", path=arrows_path, line=line, field="arrow")
+        arrow_agent[(vid, arrow)] = agent
     last = {}
     for vid in part2 + part3:
         jpath = videos_dir / f"{vid}.json"
@@ -188,10 +206,15 @@ def load_study(videos_dir: str | Path, *, need_files: bool = True) -> Study:
             raise InputError("per-video JSON missing", path=jpath)
         try:
             vj = json.loads(jpath.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise InputError(f"not valid JSON: {err}", path=jpath, line=getattr(err, "lineno", None)) from None
+        try:
             arrows, xs, ys = last_frame_positions(vj)
             last[vid] = LastFrame(width=int(vj["width"]), height=int(vj["height"]), fps=float(vj["fps"]),
                                   n_frames=int(vj["n_frames"]), arrows=tuple(arrows), x=tuple(xs), y=tuple(ys))
-        except (ValueError, KeyError, TypeError) as err:
+        except KeyError as err:
+            raise InputError("required key missing", path=jpath, field=str(err.args[0])) from None
+        except (ValueError, TypeError) as err:
             raise InputError(f"malformed per-video JSON: {err}", path=jpath) from None
         if not arrows:
             raise InputError("no arrow in the video", path=jpath, field="agents")

@@ -15,7 +15,6 @@ from pathlib import Path
 
 import pytest
 
-DATA_ROOT = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 _STAMP = ".extracted.json"
 
 

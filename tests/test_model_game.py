@@ -147,3 +147,23 @@ def test_boxed_in_agent_falls_back_and_is_flagged():
     assert not feasible.any()
     va = r._game.violation(0, r.strategies)
     assert va[r.strategies[0]] <= va.min() + 1e-4
+
+
+def test_prefix_tree_check_equals_the_direct_check_of_all_strategies():
+    from pipeline.model.game import _Game
+    rng = np.random.default_rng(3)
+    agents = [ped(k, *rng.uniform(-3, 3, 2), *rng.normal(0, 1.0, 2)) for k in range(8)]
+    agents.append(pedestrian_agent([50, 51], [[0.0, 0.0], [0.0, 0.7]], [[1.0, 0.0], [1.0, 0.0]], P))
+    game = _Game(agents, P, None)
+    strategies = rng.integers(0, game.table.n_heading, len(agents))
+    for i in range(len(agents)):
+        direct = game.violation(i, strategies)[:game.table.n_heading]
+        tree = game.heading_violation(i, strategies, amount=True)
+        np.testing.assert_allclose(tree, direct, atol=1e-9)
+        np.testing.assert_array_equal(game.heading_violation(i, strategies, amount=False), direct > 0)
+        assert (direct > 0).any()          # the check is not vacuous in this crowd
+        # the pruning of far sample points in `others` changes nothing
+        from pipeline.model.costs import vital_space_violation
+        allpts = game.current_sub(strategies)[game.nb_rows[i]]
+        dense = vital_space_violation(game.vital_points(i), allpts, game.pair_beta(i))
+        np.testing.assert_allclose(game.violation(i, strategies), dense, atol=1e-9)

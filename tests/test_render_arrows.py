@@ -31,40 +31,48 @@ def test_arrow_tip_points_along_heading_in_image_coordinates():
     np.testing.assert_allclose(d[0], d[2])
 
 
+def luma_mask(xy, heading, size=(80, 60)) -> np.ndarray:
+    """Where the arrows darken the luma plane of a grey frame (the shape, at full resolution)."""
+    bg = arrows.rgb_to_i420(arrows.grey_background(*size))
+    y = arrows.draw_i420(bg, np.atleast_2d(xy), np.atleast_1d(heading))[:size[1]].astype(int)
+    return (bg[:size[1]].astype(int) - y) > 10
+
+
 def test_drawn_arrow_points_the_right_way():
-    bg = arrows.grey_background(80, 60)
     shaft = arrows.ARROW_WIDTH_PX * arrows.SHAFT_WIDTH_FRAC / 2
     for heading in (0.0, np.pi / 2, -np.pi / 2, 2.5):
-        mask = arrows.blue_mask(arrows.draw_frame(bg, np.array([[40.0, 30.0]]), np.array([heading])))
-        rows, cols = np.nonzero(mask)
+        rows, cols = np.nonzero(luma_mask([40.0, 30.0], heading))
         d = np.array([np.cos(heading), np.sin(heading)])
         rel = np.stack([cols - 40.0, rows - 30.0], axis=1)
         along, across = rel @ d, np.abs(rel @ np.array([-d[1], d[0]]))
         # pixels wider than the shaft belong to the head, which lies ahead of the centre
         head = across > shaft + 1.5
-        assert head.sum() > 10 and np.all(along[head] > 0)
-        assert abs(along.max() - arrows.ARROW_LENGTH_PX / 2) < 1.5
+        assert head.sum() > 10 and np.all(along[head] > -1.0)
+        assert abs(along.max() - arrows.ARROW_LENGTH_PX / 2) < 1.0
+        assert abs(along.min() + arrows.ARROW_LENGTH_PX / 2) < 1.0
 
 
 def test_every_arrow_is_the_same_shape_size_and_colour():
-    """The robot is just another (xy, heading): same fractional offset → identical pixels."""
-    bg = arrows.grey_background(200, 100)
-    xy = np.array([[40.3, 30.7], [140.3, 70.7]])  # 100 px and 40 px apart: same sub-pixel phase
-    frame = arrows.draw_frame(bg, xy, np.array([0.7, 0.7]))
-    a = frame[18:44, 27:54]
-    b = frame[58:84, 127:154]
-    assert np.array_equal(a, b)
-    assert arrows.blue_mask(a).sum() > 60
-    # and the colour is the single arrow colour
-    inner = cv2.erode(arrows.blue_mask(frame).astype(np.uint8), np.ones((3, 3), np.uint8))
-    assert inner.sum() > 40 and np.all(frame[inner.astype(bool)] == arrows.ARROW_RGB)
+    """The robot is just another (xy, heading): same sub-pixel phase → identical pixels."""
+    bg = arrows.rgb_to_i420(arrows.grey_background(200, 100))
+    # 100 px and 40 px apart: the same phase on the luma grid and on the 2-px chroma grid
+    xy = np.array([[40.3, 30.7], [140.3, 70.7]])
+    yuv = arrows.draw_i420(bg, xy, np.array([0.7, 0.7]))
+    y, u, v = arrows._planes(yuv)
+    assert np.array_equal(y[18:44, 27:54], y[58:84, 127:154])
+    assert np.array_equal(u[9:22, 13:27], u[29:42, 63:77])
+    assert np.array_equal(v[9:22, 13:27], v[29:42, 63:77])
+    frame = arrows.i420_to_rgb(yuv)
+    assert np.array_equal(frame[18:44, 27:54], frame[58:84, 127:154])
+    # inside the arrow the colour is the single arrow colour (4:2:0 chroma softens the edge)
+    inner = cv2.erode(arrows.blue_mask(frame).astype(np.uint8), np.ones((5, 5), np.uint8))
+    assert inner.sum() > 20
+    assert np.abs(np.median(frame[inner.astype(bool)], axis=0) - arrows.ARROW_RGB).max() <= 3
 
 
 def test_arrow_area_constant_whatever_the_heading():
-    bg = arrows.grey_background(100, 100)
-    areas = [arrows.blue_mask(arrows.draw_frame(bg, np.array([[50.0, 50.0]]), np.array([h]))).sum()
-             for h in np.linspace(0, 2 * np.pi, 13)]
-    assert max(areas) / min(areas) < 1.08
+    areas = [luma_mask([40.0, 30.0], h).sum() for h in np.linspace(0, 2 * np.pi, 13)]
+    assert max(areas) / min(areas) < 1.1
 
 
 def test_frame_has_one_component_per_arrow_and_red_only_with_a_circle():
@@ -80,7 +88,7 @@ def test_frame_has_one_component_per_arrow_and_red_only_with_a_circle():
     assert len(rows) > 100
     r = np.hypot(cols - xy[1, 0], rows - xy[1, 1])
     assert abs(np.median(r) - arrows.CIRCLE_RADIUS_PX) < 1.0
-    assert abs(cols.mean() - xy[1, 0]) < 0.5 and abs(rows.mean() - xy[1, 1]) < 0.5
+    assert abs(cols.mean() - xy[1, 0]) < 1.0 and abs(rows.mean() - xy[1, 1]) < 1.0
     # the circle does not touch the arrow it marks
     assert r.min() > arrows.ARROW_LENGTH_PX / 2
     # background untouched

@@ -95,6 +95,16 @@ def test_missing_column_and_duplicate_rows(build, capsys):
     assert untouched(build)
 
 
+def test_ragged_csv_row_names_its_line(build, capsys):
+    path = build / "runs" / "VFH" / "e1" / "trajectories.csv"
+    lines = path.read_text().splitlines()
+    lines[6] += ",9"  # line 7 gets a seventh field
+    path.write_text("\n".join(lines) + "\n")
+    code, err = run(build, capsys)
+    assert code == 2 and "VFH/e1/trajectories.csv:line 7: malformed CSV" in err
+    assert untouched(build)
+
+
 def test_run_json_problems_name_the_field(build, capsys):
     path = build / "runs" / "HO" / "e1" / "run.json"
     meta = json.loads(path.read_text())

@@ -236,3 +236,24 @@ def test_same_input_gives_identical_bytes(rendered, tmp_path):
     assert first == second and len(first) == 9 * 4 + 3
     for rel in first:
         assert (rendered["out"] / rel).read_bytes() == (again / rel).read_bytes(), rel
+
+
+def test_video_json_has_only_the_contract_fields_and_true_headings(rendered):
+    for r in rendered["key"]:
+        info = meta(rendered["out"], r["video_id"])
+        assert set(info) == {"video_id", "fps", "width", "height", "n_frames", "agents"}
+        assert info["video_id"] == r["video_id"]
+        for a in info["agents"]:
+            assert set(a) == {"arrow", "first_frame", "x", "y", "heading"}
+            assert len(a["x"]) == len(a["y"]) == len(a["heading"])
+            assert 0 <= a["first_frame"] and a["first_frame"] + len(a["x"]) <= LENGTH
+        text = (rendered["out"] / f"{r['video_id']}.json").read_text().lower()
+        assert not any(word in text for word in ("robot", "condition", "target", "gt", "vfh"))
+    # lanes are horizontal: every moving arrow points left (π) or right (0)
+    info = meta(rendered["out"], rendered["key"][3]["video_id"])
+    for a in info["agents"]:
+        dx = np.diff(a["x"])
+        moving = np.abs(dx) > 0.5
+        h = np.asarray(a["heading"][1:])[moving]
+        expect = np.where(dx[moving] > 0, 0.0, np.pi)
+        assert np.all(np.abs(np.angle(np.exp(1j * (h - expect)))) < 0.05)

@@ -2,11 +2,8 @@
 from __future__ import annotations
 
 import asyncio
-import csv
 import json
-import os
 import socket
-import sqlite3
 from pathlib import Path
 
 import pytest
@@ -16,21 +13,9 @@ from survey import app as appmod
 from survey.app import create_app
 from survey.db import Store, draw_orders
 from survey.live import running_server
-from survey.study import load_study
-from survey.testing import shared_build
+from survey.testing import build, study  # noqa: F401 (pytest fixtures)
 
 SEED = 11
-
-
-@pytest.fixture(scope="session")
-def build(tmp_path_factory) -> Path:
-    base = tmp_path_factory.getbasetemp()
-    return shared_build(base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base)
-
-
-@pytest.fixture(scope="session")
-def study(build):
-    return load_study(build / "videos")
 
 
 @pytest.fixture
@@ -116,6 +101,23 @@ def test_resume_after_reload_no_replay(server, study):
     r = client.post("/api/trial_start", json={"part": 2, "position": 1, "video_id": st["part2"][0]["video_id"]},
                     headers=h)
     assert r.status_code == 409
+
+
+def test_each_answer_is_committed_on_arrival_in_wal(server, study):
+    import sqlite3
+
+    client, store = server
+    h = ready_participant(client)
+    vid = client.get("/api/state", headers=h).json()["part2"][0]["video_id"]
+    do_trial(client, h, answer_for(study, 2, 1, vid))
+    # another process's view (a fresh connection) already holds the answer: nothing waits in memory
+    other = sqlite3.connect(f"file:{store.path}?mode=ro", uri=True)
+    try:
+        assert other.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+        assert other.execute("SELECT part, position, video_id, weird FROM answers").fetchall() == [(2, 1, vid, 0)]
+        assert other.execute("SELECT COUNT(*) FROM orders").fetchone()[0] == len(study.part2) + len(study.part3)
+    finally:
+        other.close()
 
 
 def test_sequence_is_enforced(server, study):
@@ -223,6 +225,9 @@ def test_malformed_bodies(server):
     assert client.post("/api/demographics", content=b'{"age": NaN}', headers=hj).status_code == 400
     assert client.post("/api/demographics", content=b'{"age": 30, "age": 31}', headers=hj).status_code == 400
     assert client.post("/api/demographics", content=b"[1, 2]", headers=hj).status_code == 422
+    # nesting past the JSON parser's recursion limit, yet within the size limit: a 400, not a 500
+    r = client.post("/api/demographics", content=b"[" * 2000, headers=hj)
+    assert r.status_code == 400 and r.json() == {"error": "JSON nested too deeply"}
     assert client.post("/api/demographics", content=b'{"age": 30}',
                        headers={**h, "Content-Type": "text/plain"}).status_code == 415
     assert client.post("/api/start", json={"consent": "yes"}).status_code == 422
@@ -270,6 +275,7 @@ def test_participants_cannot_touch_each_other(server, study):
     row = store.con.execute("SELECT weird FROM answers a JOIN participants p USING (seq) WHERE participant_id=?",
                             (sa["participant_id"],)).fetchall()
     assert [r[0] for r in row] == [0]
+    assert store.con.execute("SELECT COUNT(*) FROM answers").fetchone()[0] == 1  # nothing stored for B either
     # forged, malformed and missing tokens
     forged = {"X-Participant-Token": "A" * 43}
     for hdr in (forged, {"X-Participant-Token": "../../etc"}, {}):
@@ -300,7 +306,7 @@ def test_researcher_export_endpoint(server, study, build, tmp_path):
 def raw_get(base_url: str, target: bytes) -> tuple[int, bytes]:
     """Send a request line exactly as given (no client-side path normalisation)."""
     host, port = base_url.removeprefix("http://").split(":")
-    with socket.create_connection((host, int(port)), timeout=10) as s:
+    with socket.create_connection((host, int(port)), timeout=120) as s:  # a hang guard only
         s.sendall(b"GET " + target + b" HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
         data = b""
         while chunk := s.recv(65536):
@@ -359,7 +365,7 @@ def test_ten_concurrent_participants(build, study, tmp_path):
 
     store = Store(tmp_path / "c.sqlite", study, seed=SEED)
     with running_server(create_app(study, store, build / "survey")) as url:
-        res = asyncio.run(run_load(url, study, 10, seed=3, timeout_s=120))
+        res = asyncio.run(run_load(url, study, 10, seed=3, timeout_s=900))  # a hang guard, not a limit
     check = check_db(tmp_path / "c.sqlite", res["sent"])
     n = 10 * (len(study.part2) + len(study.part3))
     assert check == {"sent": n, "stored": n, "lost": 0, "duplicated": 0, "altered": 0, "unexpected": 0,

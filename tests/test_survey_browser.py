@@ -8,7 +8,6 @@ polls with function-evaluations instead (those run outside the page's CSP).
 from __future__ import annotations
 
 import csv
-import os
 import sqlite3
 import time
 from pathlib import Path
@@ -16,27 +15,23 @@ from pathlib import Path
 import httpx
 import pytest
 
-from pipeline.paths import ROBOT_ID
 from survey.app import create_app
 from survey.db import Store
 from survey.export import export_db
 from survey.live import running_server
 from survey.study import load_study
-from survey.testing import shared_build
+from survey.testing import build, robot_arrows  # noqa: F401 (pytest fixture)
 
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--autoplay-policy=no-user-gesture-required", "--headless", "--no-sandbox", "--disable-gpu",
         "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update",
         "--disable-sync"]
 
-
-@pytest.fixture(scope="session")
-def build(tmp_path_factory) -> Path:
-    base = tmp_path_factory.getbasetemp()
-    return shared_build(base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base)
+#: A hang guard only (never a performance limit): generous, for a busy 2-core machine.
+HANG_S = 180.0
 
 
-def wait_js(page, expr: str, timeout: float = 20.0):
+def wait_js(page, expr: str, timeout: float = HANG_S):
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         if page.evaluate("() => !!(" + expr + ")"):
@@ -51,21 +46,47 @@ ENDED = "document.getElementById('survey').dataset.videoEnded === '1'"
 
 def state(url, page):
     token = page.evaluate("() => localStorage.getItem('turingwalk_token')")
-    return httpx.get(url + "/api/state", headers={"X-Participant-Token": token}).json()
+    return httpx.get(url + "/api/state", headers={"X-Participant-Token": token}, timeout=HANG_S).json()
 
 
 def next_trial(url, page, part):
     return next(t for t in state(url, page)[f"part{part}"] if not t["answered"])
 
 
+#: Injected before the page's scripts: when a survey video starts playing and at every
+#: ``timeupdate`` before it ends, note whether an answer button was enabled.  Sampling in the page,
+#: at the moment the video plays, keeps the check free of races with how fast this test polls.
+PLAYBACK_PROBE = """
+window.__twProbe = [];
+const twSample = (e) => {
+  const v = e.target;
+  if (v.id !== "jspsych-video-button-response-stimulus" || v.ended) return;
+  if (!v.__twIdx) v.__twIdx = window.__twProbe.push({ playing: 0, enabled: 0, controls: 0 });
+  const r = window.__twProbe[v.__twIdx - 1];
+  const buttons = document.querySelectorAll("#jspsych-video-button-response-btngroup button");
+  r.playing += 1;
+  if (!buttons.length || Array.from(buttons).some((b) => !b.disabled)) r.enabled += 1;
+  if (v.controls) r.controls += 1;
+  // a pause forced on the next video that starts (the test sets the flag): the survey must resume it
+  if (e.type === "playing" && window.__twPauseNext) { window.__twPauseNext = false; v.pause(); }
+};
+document.addEventListener("playing", twSample, true);
+document.addEventListener("timeupdate", twSample, true);
+"""
+
+
 def watch_to_end(page):
     """The video autoplays without controls; the answer buttons unlock only at its end."""
     wait_js(page, VIDEO + " && " + VIDEO + ".currentTime > 0")
-    assert page.evaluate("() => " + VIDEO + ".controls") is False
-    assert page.evaluate("() => Array.from(document.querySelectorAll('#jspsych-video-button-response-btngroup "
-                         "button')).every(b => b.disabled)"), "answers must wait for the end of the video"
     wait_js(page, ENDED)
     assert page.evaluate("() => " + VIDEO + ".ended") is True
+    probe = page.evaluate("() => " + VIDEO + ".__twIdx === window.__twProbe.length && "
+                          "window.__twProbe[window.__twProbe.length - 1]")
+    assert probe and probe["playing"] > 0, probe
+    assert probe["enabled"] == 0, "answers must wait for the end of the video"
+    assert probe["controls"] == 0 and page.evaluate("() => " + VIDEO + ".controls") is False
+    assert page.evaluate("() => Array.from(document.querySelectorAll('#jspsych-video-button-response-btngroup "
+                         "button')).every(b => !b.disabled)"), "answers unlock at the end of the video"
 
 
 def click_video_px(page, x, y):
@@ -82,22 +103,22 @@ def test_participant_takes_whole_survey(build, tmp_path):
     from playwright.sync_api import sync_playwright
 
     study = load_study(build / "videos")
-    robot = {}
-    with open(build / "videos" / "arrows.csv", newline="") as f:
-        for r in csv.DictReader(f):
-            if int(r["agent_id"]) == ROBOT_ID:
-                robot[r["video_id"]] = int(r["arrow"])
+    robot = robot_arrows(build / "videos")
     db = tmp_path / "b.sqlite"
     store = Store(db, study, seed=21)
     errors = []
     with running_server(create_app(study, store, build / "survey")) as url, sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         page = browser.new_page(viewport={"width": 1100, "height": 900})
+        page.set_default_timeout(HANG_S * 1000)
+        page.add_init_script(PLAYBACK_PROBE)
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
         page.goto(url + "/")
         page.get_by_role("button", name="Next").click()
-        assert "cannot pause" in page.content()
+        rules = page.locator(".tw-rules li").all_inner_texts()  # the paper's three rules
+        assert len(rules) == 3 and "cannot pause" in rules[0] and "only once" in rules[1] \
+            and "without interruptions" in rules[2], rules
         page.get_by_role("button", name="Next").click()
         page.get_by_role("button", name="I agree").click()
         page.select_option("select[name=gender]", "prefer_not_to_say")
@@ -129,9 +150,17 @@ def test_participant_takes_whole_survey(build, tmp_path):
             watch_to_end(page)
             if vid in robot and not picked:
                 page.get_by_role("button", name="Yes").click()
+                # the frozen frame is the video's own last frame (not the drawn fallback)
                 wait_js(page, "document.getElementById('tw-frameclick-canvas') && "
-                              "document.getElementById('tw-frameclick-canvas').dataset.ready")
+                              "document.getElementById('tw-frameclick-canvas').dataset.ready === 'frame'")
                 lf = study.last_frame[vid]
+                # ... and it is the last frame: every arrow is where the per-video JSON puts it then
+                lum = page.evaluate("""(pts) => { const c = document.getElementById('tw-frameclick-canvas');
+                    const g = c.getContext('2d');
+                    return pts.map(([x, y]) => { const d = g.getImageData(Math.round(x), Math.round(y), 1, 1).data;
+                                                 return (d[0] + d[1] + d[2]) / 3; }); }""",
+                                    [[x, y] for x, y in zip(lf.x, lf.y)])
+                assert all(v > 128 for v in lum), lum
                 k = lf.arrows.index(robot[vid])
                 j = next(j for j in range(len(lf.arrows)) if j != k)
                 click_video_px(page, lf.x[j], lf.y[j])          # wrong arrow first ...
@@ -147,7 +176,8 @@ def test_participant_takes_whole_survey(build, tmp_path):
             wait_js(page, "!document.getElementById('tw-frameclick-canvas')")
         assert picked, "the fabricated set has robot videos in part 2"
 
-        # --- part 3
+        # --- part 3; its first video gets paused as it starts (as a media key would): it plays on
+        page.evaluate("() => { window.__twPauseNext = true; }")
         page.get_by_role("button", name="Start").click()
         for i in range(len(study.part3)):
             watch_to_end(page)
@@ -181,6 +211,7 @@ def test_participant_takes_whole_survey(build, tmp_path):
             assert at - started[(part, pos)] >= 0.9, (part, pos)
     events = con.execute("SELECT type, part, position FROM events WHERE part = 3").fetchall()
     assert ("blur", 3, 2) in events and ("focus", 3, 2) in events
+    assert ("video_paused", 3, 1) in events
     assert [r[5] for r in rows if r[0] == 3] == [1 + i % 5 for i in range(len(study.part3))]
     con.close()
 
@@ -231,7 +262,28 @@ def test_js_click_mapping_matches_server(build, tmp_path):
             const P = jsPsychFrameClick, pos = P.lastFramePositions(vj);
             return [pos.frame, pos.arrows, clicks.map(([x, y]) => P.nearestArrow(pos, x, y).arrow)];
         })""", [[c[0], c[1]] for c in cases])
+        # the plugin's simulate() yields the data shape of a real trial, repeatably under jsPsych's seed
+        sims = page.evaluate("""async (vj) => {
+            const out = [];
+            for (const seed of ["a", "a", "b", "c"]) {
+                const el = document.createElement("div");
+                document.body.appendChild(el);
+                const jsPsych = initJsPsych({ display_element: el });
+                jsPsych.randomization.setSeed(seed);
+                await jsPsych.simulate([{ type: jsPsychFrameClick, stimulus: ["videos/none.mp4"], video_json: vj }],
+                                       "data-only");
+                out.push(jsPsych.data.get().values()[0]);
+                el.remove();
+            }
+            return out;
+        }""", cases[0][0])
         browser.close()
     store.close()
     for (vj, clicks, frame, arrows, nearest), (jframe, jarrows, jnearest) in zip(cases, got):
         assert (jframe, jarrows, jnearest) == (frame, arrows, nearest)
+    arrows, xs, ys = last_frame_positions(cases[0][0])
+    for d in sims:
+        assert {"arrow", "click_x", "click_y", "n_clicks", "rt"} <= set(d), d
+        k = arrows.index(d["arrow"])
+        assert (d["click_x"], d["click_y"], d["n_clicks"]) == (xs[k], ys[k], 1)
+    assert sims[0]["arrow"] == sims[1]["arrow"]  # same seed, same simulated click

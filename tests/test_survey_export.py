@@ -2,32 +2,18 @@
 from __future__ import annotations
 
 import csv
-import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 from starlette.testclient import TestClient
 
 from pipeline.errors import InputError
-from pipeline.paths import ROBOT_ID
 from survey.app import create_app
 from survey.db import Store
-from survey.export import RESPONSE_COLUMNS, export_db
+from survey.export import export_db
 from survey.study import last_frame_positions, load_study, nearest_arrow
-from survey.testing import shared_build
-
-
-@pytest.fixture(scope="session")
-def build(tmp_path_factory) -> Path:
-    base = tmp_path_factory.getbasetemp()
-    return shared_build(base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base)
-
-
-@pytest.fixture(scope="session")
-def study(build):
-    return load_study(build / "videos")
+from survey.testing import build, robot_arrows, study  # noqa: F401 (pytest fixtures)
 
 
 def read_csv(path):
@@ -88,6 +74,73 @@ def test_load_study_rejects_bad_key(tmp_path, build):
         load_study(v)
 
 
+def _corrupt_key_short(v):  # line 3 (a part-2 video) loses its last field
+    rows = (v / "key.csv").read_text().splitlines()
+    rows[2] = ",".join(rows[2].split(",")[:4])
+    (v / "key.csv").write_text("\n".join(rows) + "\n")
+
+
+def _corrupt_arrows(v, cell):  # line 4's agent_id
+    rows = (v / "arrows.csv").read_text().splitlines()
+    rows[3] = ",".join(rows[3].split(",")[:2] + [cell])
+    (v / "arrows.csv").write_text("\n".join(rows) + "\n")
+
+
+def _duplicate_arrow(v):  # line 2 repeated as line 3
+    rows = (v / "arrows.csv").read_text().splitlines()
+    (v / "arrows.csv").write_text("\n".join(rows[:2] + rows[1:]) + "\n")
+
+
+def _corrupt_json(v, study):
+    p = v / f"{study.part2[0]}.json"
+    p.write_text("{\n" + p.read_text()[1:].replace(":", "", 1))
+
+
+def _drop_json_key(v, study):
+    import json
+
+    p = v / f"{study.part3[0]}.json"
+    d = json.loads(p.read_text())
+    del d["width"]
+    p.write_text(json.dumps(d))
+
+
+@pytest.mark.parametrize("corrupt,file,line,field", [
+    (lambda v, s: _corrupt_key_short(v), "key.csv", 3, "target_agent"),
+    (lambda v, s: _corrupt_arrows(v, "x"), "arrows.csv", 4, "agent_id"),
+    (lambda v, s: _corrupt_arrows(v, ""), "arrows.csv", 4, "agent_id"),
+    (lambda v, s: _corrupt_arrows(v, "1,9"), "arrows.csv", 4, "agent_id"),   # one field too many
+    (lambda v, s: _duplicate_arrow(v), "arrows.csv", 3, "arrow"),
+    (_corrupt_json, ".json", 2, None),
+    (_drop_json_key, ".json", None, "width"),
+])
+def test_load_study_names_file_line_field(tmp_path, build, study, corrupt, file, line, field):
+    import shutil
+
+    v = tmp_path / "videos"
+    v.mkdir()
+    for f in (build / "videos").iterdir():
+        if f.is_file():
+            shutil.copyfile(f, v / f.name)
+    corrupt(v, study)
+    with pytest.raises(InputError) as e:
+        load_study(v, need_files=False)
+    err = e.value
+    assert err.path.endswith(file) and err.line == line and err.field == field, str(err)
+
+
+def test_build_leaves_source_tree_alone(build):
+    """npm ci runs in the build folder: survey/web holds only committed sources; the site is complete."""
+    from survey.build import VENDOR, VENDOR_CSS, WEB
+
+    assert sorted(p.name for p in WEB.iterdir()) == ["index.html", "package-lock.json", "package.json", "src"]
+    assert (build / ".survey_npm" / "node_modules" / "jspsych").is_dir()
+    site = build / "survey"
+    for _, name in [*VENDOR.values(), VENDOR_CSS[1:]]:
+        assert (site / "assets" / "vendor" / name).stat().st_size > 0, name
+    assert not (site / "node_modules").exists() and not (site / ".survey_npm").exists()
+
+
 # --------------------------------------------------------------------------- export
 def take_survey(client, study, weird_choice):
     """One participant through the API; ``weird_choice(vid, lf) -> arrow or None``."""
@@ -119,11 +172,7 @@ def test_export_format_v1_validates(build, study, tmp_path):
 
     store = Store(tmp_path / "e.sqlite", study, seed=5)
     with TestClient(create_app(study, store, build / "survey")) as client:
-        robot_of = {}
-        with open(build / "videos" / "arrows.csv", newline="") as f:
-            for r in csv.DictReader(f):
-                if int(r["agent_id"]) == ROBOT_ID:
-                    robot_of[r["video_id"]] = int(r["arrow"])
+        robot_of = robot_arrows(build / "videos")
         # participant 1 always points at the robot when there is one, else at the first arrow
         take_survey(client, study, lambda vid, lf: robot_of.get(vid, lf.arrows[0]))
         # participant 2 never notices anything; participant 3 always points at a non-robot arrow
@@ -147,8 +196,12 @@ def test_export_format_v1_validates(build, study, tmp_path):
     parts = read_csv(out / "participants.csv")
     assert [(p["participant_id"], p["completed"]) for p in parts] == [
         ("P00001", "true"), ("P00002", "true"), ("P00003", "true"), ("P00004", "false")]
+    # headers exactly as issue 6 spells format v1
+    with open(out / "participants.csv", newline="") as f:
+        assert next(csv.reader(f)) == ["participant_id", "gender", "age", "robotics_experience", "completed"]
     resp = read_csv(out / "responses.csv")
-    assert list(resp[0].keys()) == list(RESPONSE_COLUMNS)
+    assert list(resp[0].keys()) == ["participant_id", "part", "position", "video_id", "condition", "weird",
+                                    "weird_agent", "weird_agent_is_robot", "judged_human", "naturalness"]
     n = len(study.part2) + len(study.part3)
     assert len(resp) == 3 * n + 1
     cond = study.condition
@@ -157,10 +210,12 @@ def test_export_format_v1_validates(build, study, tmp_path):
         if r["part"] == "3":
             assert r["weird"] == r["weird_agent"] == r["weird_agent_is_robot"] == ""
             assert r["judged_human"] == str(int(r["position"]) % 2)
+            assert r["naturalness"] == str(1 + int(r["position"]) % 5)
             continue
         assert r["judged_human"] == r["naturalness"] == ""
         if r["participant_id"] == "P00001":
             assert r["weird"] == "1"
+            assert r["weird_agent"] == str(robot_of.get(r["video_id"], study.last_frame[r["video_id"]].arrows[0]))
             expected = "" if cond[r["video_id"]] == "HO" else "1"
             assert r["weird_agent_is_robot"] == expected
         elif r["participant_id"] == "P00003":
@@ -176,6 +231,17 @@ def test_export_format_v1_validates(build, study, tmp_path):
     export_db(tmp_path / "e.sqlite", out2)
     for name in ("participants.csv", "responses.csv"):
         assert (out / name).read_bytes() == (out2 / name).read_bytes()
+    # and the CLI writes the same files
+    r = subprocess.run([sys.executable, "-m", "survey", "export", "--db", str(tmp_path / "e.sqlite"),
+                        "--out", str(tmp_path / "export3")], capture_output=True, text=True)
+    assert r.returncode == 0 and "1 participant(s) without demographics left out" in r.stderr, r.stderr
+    for name in ("participants.csv", "responses.csv", "events.csv"):
+        assert (out / name).read_bytes() == (tmp_path / "export3" / name).read_bytes()
+    (tmp_path / "a_file").write_text("x")
+    r = subprocess.run([sys.executable, "-m", "survey", "export", "--db", str(tmp_path / "e.sqlite"),
+                        "--out", str(tmp_path / "a_file")], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.startswith("error: ") and "a_file" in r.stderr and "--out" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and (tmp_path / "a_file").read_text() == "x"
 
 
 def test_db_refuses_a_different_key(build, study, tmp_path):
@@ -191,7 +257,7 @@ def test_db_refuses_a_different_key(build, study, tmp_path):
         Store(tmp_path / "k.sqlite", study, seed=6)
 
 
-def test_cli_errors_and_help(tmp_path):
+def test_cli_errors_and_help(tmp_path, build):
     py = [sys.executable, "-m", "survey"]
     r = subprocess.run(py + ["export", "--db", str(tmp_path / "missing.sqlite"), "--out", str(tmp_path / "o")],
                        capture_output=True, text=True)
@@ -200,8 +266,37 @@ def test_cli_errors_and_help(tmp_path):
     r = subprocess.run(py + ["serve", "--db", str(tmp_path / "d.sqlite"), "--build", str(tmp_path)],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "key.csv" in r.stderr
+    # the export token: an unreadable file, or one too short to be a secret
+    serve = py + ["serve", "--db", str(tmp_path / "d.sqlite"), "--build", str(tmp_path), "--export-token-file"]
+    r = subprocess.run(serve + [str(tmp_path / "no_token")], capture_output=True, text=True)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "no_token" in r.stderr, r.stderr
+    (tmp_path / "short_token").write_text("abc\n")
+    r = subprocess.run(serve + [str(tmp_path / "short_token")], capture_output=True, text=True)
+    assert r.returncode == 2 and "short_token:line 1" in r.stderr and "16 characters" in r.stderr, r.stderr
+    assert not (tmp_path / "d.sqlite").exists()
+    # videos but no built site: refused before any database file is created
+    (tmp_path / "nosite").mkdir()
+    (tmp_path / "nosite" / "videos").symlink_to(build / "videos")
+    r = subprocess.run(py + ["serve", "--db", str(tmp_path / "d.sqlite"), "--build", str(tmp_path / "nosite")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "index.html" in r.stderr and "python -m survey build" in r.stderr, r.stderr
+    assert not (tmp_path / "d.sqlite").exists()
+    # a --db that is not SQLite
+    (tmp_path / "notdb.sqlite").write_text("hello, not a database\n" * 100)
+    r = subprocess.run(py + ["serve", "--db", str(tmp_path / "notdb.sqlite"), "--build", str(build)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "notdb.sqlite" in r.stderr, r.stderr
+    r = subprocess.run(py + ["export", "--db", str(tmp_path / "notdb.sqlite"), "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "notdb.sqlite" in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists()
     r = subprocess.run(py + ["build", "--build", str(tmp_path / "b")], capture_output=True, text=True)
     assert r.returncode == 2 and "key.csv" in r.stderr and not (tmp_path / "b" / "survey").exists()
-    for cmd in ("build", "serve", "export"):
-        assert subprocess.run(py + [cmd, "--help"], capture_output=True).returncode == 0
+    for cmd in ("build", "serve", "export", "simulate"):
+        r = subprocess.run(py + [cmd, "--help"], capture_output=True, text=True)
+        assert r.returncode == 0 and f"python -m survey {cmd}" in r.stdout, r.stdout
+    r = subprocess.run(py + ["--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and all(c in r.stdout for c in ("build", "serve", "export", "simulate"))
+    r = subprocess.run([sys.executable, "-m", "survey.bench", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "--participants" in r.stdout
     assert subprocess.run(py + ["nope"], capture_output=True).returncode == 2

@@ -149,3 +149,16 @@ def test_cli_key_without_part_videos_names_the_key(key, tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and f"{tmp_path / 'key.csv'}" in err and "part3" in err
     assert not (tmp_path / "out").exists()
+
+
+def test_cli_bad_incomplete_rate_is_one_line_error(key, tmp_path, capsys):
+    from pipeline.errors import run_cli
+    from survey.simulate import main
+
+    key.to_csv(tmp_path / "key.csv", index=False)
+    code = run_cli(main, ["--participants", "5", "--seed", "1", "--key", str(tmp_path / "key.csv"),
+                          "--out", str(tmp_path / "out"), "--incomplete-rate", "-0.2"])
+    assert code == 2 and "--incomplete-rate" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+    with pytest.raises(ValueError, match="incomplete_rate"):
+        simulate(key, 5, rng=np.random.default_rng(0), model=ResponseModel(incomplete_rate=1.5))

@@ -13,8 +13,9 @@ Reading of the paper's algorithm, where it leaves room:
   estimation ... does not intersect any static obstacle").
 * **Constraints.**  Vital space ‖p_i(t) − p_j(t)‖ ≥ β against every other agent's current
   plan, checked at ``vital_substeps`` points per step (at the step ends only, two walkers
-  meeting head-on at 2.4 m/s would pass through each other between samples), and no rollout point (``obstacle_substeps`` per step) inside an
-  obstacle.  A pair already closer than β now must not get closer than it is (β_ij =
+  meeting head-on at 2.4 m/s would pass through each other between samples), and no
+  piece of the rollout (``obstacle_substeps`` samples per step, certified free by the
+  distance field between samples) inside an obstacle.  A pair already closer than β now must not get closer than it is (β_ij =
   min(β, 0.99·d_ij(0))), otherwise every strategy of both would be infeasible.  An agent
   that starts inside an obstacle cell (people entering shops) ignores the obstacle constraint.
 * **ComputeSolution.**  (i) straight plan violates someone's vital space → the lower-cost
@@ -28,7 +29,12 @@ Reading of the paper's algorithm, where it leaves room:
   least inside vital spaces, then cheapest; the agent is flagged ``fallback``.
 * **Culling.**  Agent j is left out of i's constraint when they cannot come within β
   during the horizon: ‖p_i − p_j‖ > reach_i + reach_j + β + margin, reach = v·T·Δt +
-  group radius.  This changes no result, only the work.
+  group radius; sample points of neighbours out of i's reach at that time are dropped.
+  This changes no result, only the work (tests check it against the dense computation).
+* **Speed.**  The best feasible strategy is the first feasible one in order of J: the 64
+  cheapest are checked directly, then all 2401 heading strategies at once on their prefix
+  tree (step L's positions depend on the first L actions only: 7 + 49 + 343 + 2401 checks
+  instead of 4 × 2401).  Each agent's answer is memoised on its neighbours' strategies.
 """
 from __future__ import annotations
 
@@ -124,6 +130,9 @@ class _Game:
                                     float(params.decelerate_factor) if params.decelerate_enabled else None)
         self.gamma = np.asarray(params.gamma, float)
         self.smooth = smooth_cost(self.table.u, self.gamma)
+        T0 = self.table.horizon
+        self.unit_goal = goal_cost(self.table.unit_positions, np.array([float(T0), 0.0]), self.gamma)
+        self.levels = _level_samples(self.table, int(params.vital_substeps))
         n = len(agents)
         self._rolls: dict[int, np.ndarray] = {}
         self._base: dict[int, np.ndarray] = {}
@@ -134,6 +143,7 @@ class _Game:
         self._sub: dict[tuple[int, int], np.ndarray] = {}
         self._beta: dict[int, np.ndarray] = {}
         self._solution: dict[int, tuple[bytes, tuple[int, bool]]] = {}
+        self._level_pts: dict[tuple[int, int], np.ndarray] = {}
         self.k_vital = int(params.vital_substeps)
         T, dt = self.table.horizon, params.dt_s
         ref = np.array([a.position for a in agents]).reshape(n, 2)
@@ -183,9 +193,15 @@ class _Game:
         """J without the (other-dependent) constraints, all strategies."""
         if i not in self._base:
             a = self.agents[i]
-            pts = self.points(i, slice(None))
-            J = goal_cost(pts.mean(axis=1), a.goal, self.gamma) + self.smooth
+            T, dt = self.table.horizon, self.p.dt_s
+            ahead = a.position + a.speed * T * dt * np.array([np.cos(a.heading), np.sin(a.heading)])
+            if not a.is_robot and np.allclose(a.goal, ahead, atol=1e-9):
+                # goal straight ahead at v·T·Δt: Φ_goal is v·Δt times the unit agent's
+                J = a.speed * dt * self.unit_goal + self.smooth
+            else:
+                J = goal_cost(self.points(i, slice(None)).mean(axis=1), a.goal, self.gamma) + self.smooth
             if self.c_obs[i]:
+                pts = self.points(i, slice(None))
                 J = J + obstacle_cost(pts, self.obstacles, self.p.rho, self.p.obstacle_min_distance_m)
             self._base[i] = J
         return self._base[i]
@@ -268,7 +284,7 @@ class _Game:
         if isinstance(rows, slice):
             own = self.vital_points(i)
         else:
-            own = np.stack([self.sub(i, r) for r in rows])
+            own = substeps(self.points(i, np.asarray(rows)), self.k_vital)
         return vital_space_violation_pairs(own, pts, sample, beta)
 
     def evaluate(self, i: int, strategies: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -284,26 +300,63 @@ class _Game:
         d2 = np.einsum("kqc,kqc->kq", own - pts[None], own - pts[None])
         return bool((d2 < beta * beta).any()), bool(self.c_obs[i])
 
-    def ranked(self, i: int, with_decelerate: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """i's obstacle-free candidate strategies by increasing J, with their sample x, y (cached)."""
+    def ranked(self, i: int, with_decelerate: bool) -> np.ndarray:
+        """i's obstacle-free candidate strategies by increasing J (cached)."""
         key = (i, with_decelerate)
         if key not in self._ranked:
             J = self.base_cost(i)
             cand = (np.ones(self.table.n, dtype=bool) if with_decelerate else ~self.table.is_decelerate)
             rows = np.flatnonzero(cand & (self.obstacle_bad(i) == 0))
-            rows = rows[np.argsort(J[rows], kind="stable")]
-            vp = self.vital_points(i)[rows]
-            self._ranked[key] = (rows, np.ascontiguousarray(vp[..., 0], dtype=np.float32),
-                                 np.ascontiguousarray(vp[..., 1], dtype=np.float32))
+            self._ranked[key] = rows[np.argsort(J[rows], kind="stable")]
         return self._ranked[key]
 
-    def compute_solution(self, i: int, strategies: np.ndarray) -> tuple[int, bool]:
-        """ComputeSolution → (strategy row, fallback?).
+    def _own_level(self, i: int, L: int) -> np.ndarray:
+        """World sample points of step L for every heading prefix of length L: (7^L, K, k, 2)."""
+        key = (i, L)
+        if key not in self._level_pts:
+            a = self.agents[i]
+            u = self.levels[L - 1] * (a.speed * self.p.dt_s)
+            c, s = np.cos(a.heading), np.sin(a.heading)
+            w = np.empty_like(u)
+            w[..., 0] = a.position[0] + c * u[..., 0] - s * u[..., 1]
+            w[..., 1] = a.position[1] + s * u[..., 0] + c * u[..., 1]
+            self._level_pts[key] = w[:, None] + a.offsets[None, :, None, :]
+        return self._level_pts[key]
 
-        The best feasible strategy is the first feasible one in order of increasing J, so
-        the vital-space check runs on growing chunks of that order and stops early; the
-        result is the same as checking all strategies.
+    def heading_violation(self, i: int, strategies: np.ndarray, *, amount: bool) -> np.ndarray:
+        """Vital-space check of all heading strategies through their prefix tree, shape (7^T,).
+
+        The samples of step L depend only on the first L actions, so each level is checked
+        on its 7^L distinct prefixes (7 + 49 + 343 + 2401 instead of 4 × 2401).  With
+        ``amount=False`` returns "violates" (bool) and skips prefixes already known bad;
+        with ``amount=True`` the summed violation max(0, β − d).
         """
+        pts, sample, beta = self.others(i, strategies)
+        T, k = self.table.horizon, self.k_vital
+        n_act = round(self.table.n_heading ** (1 / T))
+        acc = np.zeros(1, dtype=float if amount else bool)
+        for L in range(1, T + 1):
+            acc = np.repeat(acc, n_act)                                # parent → children
+            sel = (sample >= (L - 1) * k) & (sample < L * k)
+            if not sel.any():
+                continue
+            own = self._own_level(i, L)                                # (7^L, K, k, 2)
+            q = pts[sel]
+            local = sample[sel] - (L - 1) * k
+            b = beta[:, sel]
+            todo = slice(None) if amount else np.flatnonzero(~acc)
+            o = own[todo][:, :, local]                                 # (R, K, Q, 2)
+            dx = o[..., 0] - q[:, 0]
+            dy = o[..., 1] - q[:, 1]
+            d2 = dx * dx + dy * dy
+            if amount:
+                acc = acc + np.maximum(b[None] - np.sqrt(d2), 0).sum(axis=(1, 2))
+            else:
+                acc[todo] = (d2 < (b * b)[None]).any(axis=(1, 2))
+        return acc
+
+    def compute_solution(self, i: int, strategies: np.ndarray) -> tuple[int, bool]:
+        """ComputeSolution → (strategy row, fallback?) (memoised on the neighbours' strategies)."""
         key = strategies[self.neighbours[i]].tobytes()
         hit = self._solution.get(i)
         if hit is not None and hit[0] == key:  # nobody i can meet changed: same answer
@@ -317,33 +370,53 @@ class _Game:
         tab = self.table
         if not (c_agents or c_obs or self.agents[i].is_robot):
             return tab.straight, False
-        ranked, rx, ry = self.ranked(i, c_agents)
-        pts, sample, beta = self.others(i, strategies)
-        px, py = pts[:, 0].astype(np.float32), pts[:, 1].astype(np.float32)
-        beta2 = (beta * beta).astype(np.float32)[None]
-        start, chunk = 0, 64
-        while start < ranked.size:
-            sl = slice(start, start + chunk)
-            # squared distances in float32: only "is anybody inside β" is needed here
-            dx = rx[sl][:, :, sample] - px
-            dy = ry[sl][:, :, sample] - py
-            bad = ((dx * dx + dy * dy) < beta2).any(axis=(1, 2))
-            ok = np.flatnonzero(~bad)
+        ranked = self.ranked(i, c_agents)
+        # the best feasible strategy is the first feasible one in order of J: try the cheapest
+        # few directly, then settle all heading strategies at once on the prefix tree
+        head = ranked[:64]
+        if head.size:
+            va = self.violation(i, strategies, head)
+            ok = np.flatnonzero(va == 0)
             if ok.size:
-                return int(ranked[start + ok[0]]), False
-            start += chunk
-            chunk *= 4
+                return int(head[ok[0]]), False
+        bad = np.ones(tab.n, dtype=bool)
+        bad[:tab.n_heading] = self.heading_violation(i, strategies, amount=False)
+        if c_agents and tab.n > tab.n_heading:
+            dec = np.arange(tab.n_heading, tab.n)
+            bad[dec] = self.violation(i, strategies, dec) > 0
+        ok = ~bad[ranked]
+        if ok.any():
+            return int(ranked[int(np.argmax(ok))]), False
+        # no feasible strategy: least inside obstacles, then least inside vital spaces, then cheapest
         J = self.base_cost(i)
         ob = self.obstacle_bad(i)
-        cand = np.ones(tab.n, dtype=bool) if c_agents else ~tab.is_decelerate
-        rows = np.flatnonzero(cand)
-        vp = self.vital_points(i)[rows][:, :, sample].astype(np.float32)
-        diff = vp - pts.astype(np.float32)[None, None]
-        d = np.sqrt(np.einsum("skqc,skqc->skq", diff, diff))
-        va = np.maximum(beta.astype(np.float32)[None] - d, 0).sum(axis=(1, 2)).astype(float)
-        va = np.round(va, 5)  # float32 noise must not decide between equal violations
-        order = np.lexsort((J[rows], va, ob[rows]))
+        va = np.zeros(tab.n)
+        va[:tab.n_heading] = self.heading_violation(i, strategies, amount=True)
+        rows = np.flatnonzero(np.ones(tab.n, bool) if c_agents else ~tab.is_decelerate)
+        if c_agents and tab.n > tab.n_heading:
+            dec = np.arange(tab.n_heading, tab.n)
+            va[dec] = self.violation(i, strategies, dec)
+        va = np.round(va, 9)  # rounding noise must not decide between equal violations
+        order = np.lexsort((J[rows], va[rows], ob[rows]))
         return int(rows[order[0]]), True
+
+
+def _level_samples(table: StrategyTable, k: int) -> list[np.ndarray]:
+    """Unit-agent sample points of step L for each heading prefix of length L, L = 1..T."""
+    key = (id(table), k)
+    if key not in _LEVEL_CACHE:
+        T = table.horizon
+        n_act = round(table.n_heading ** (1 / T))
+        out = []
+        for L in range(1, T + 1):
+            rep = np.arange(n_act ** L) * n_act ** (T - L)     # any row with that prefix
+            seg = table.unit_positions[rep][:, L - 1:L + 1]    # (7^L, 2, 2): start and end of step L
+            out.append(substeps(seg, k))                       # (7^L, k, 2)
+        _LEVEL_CACHE[key] = (table, out)
+    return _LEVEL_CACHE[key][1]
+
+
+_LEVEL_CACHE: dict = {}
 
 
 def first_estimation(agents: list[Agent], table: StrategyTable) -> np.ndarray:
@@ -416,9 +489,9 @@ def solve_perspective(agents: list[Agent], params: ModelParams,
     Every agent i checks its straight first estimate against everybody else's
     (CheckCollision on FirstEstimation).  Without a collision it keeps straight, or
     optimises alone when it meets an obstacle (the robot always optimises); with one it
-    plays the game with itself moving first (Algorithm 3, order i, i+1, …, i−1), restricted
-    to the agents it is connected to through possible interactions, and keeps its own part
-    of that equilibrium.  So in a head-on encounter *both* walkers step aside, each
+    plays the game with itself moving first (Algorithm 3), together with the agents it can
+    meet within the horizon (its neighbours; the rest keep their first estimate), and keeps
+    its own part of that equilibrium.  So in a head-on encounter *both* walkers step aside, each
     expecting to be the one who yields — which is what people do.  The joint result is not
     a Nash equilibrium in general; ``converged`` is True when every agent's game converged,
     ``iterations`` the largest number of sweeps.
@@ -431,39 +504,17 @@ def solve_perspective(agents: list[Agent], params: ModelParams,
     strategies = s0.copy()
     fallback = np.zeros(n, dtype=bool)
     converged, iterations = True, 1
-    comp = _components(game.neighbours)
     for i in range(n):
         if not c_agents[i]:
             s, fb = game.compute_solution(i, s0)
         else:
-            members = comp[i]
-            k = int(np.flatnonzero(members == i)[0])
-            st, fbs, conv, sw = _sweep_until_stable(game, np.concatenate([members[k:], members[:k]]),
-                                                    params.max_iterations)
+            # i's game: i first, then everyone it can meet within the horizon; agents
+            # farther away are assumed to keep their first estimate
+            members = np.concatenate([[i], game.neighbours[i]]).astype(int)
+            st, fbs, conv, sw = _sweep_until_stable(game, members, params.max_iterations)
             s, fb = int(st[i]), bool(fbs[i])
             converged &= conv
             iterations = max(iterations, sw)
         strategies[i] = s
         fallback[i] = fb
     return _result(game, strategies, c_agents, fallback, converged, iterations)
-
-
-def _components(neighbours: list[np.ndarray]) -> list[np.ndarray]:
-    """Connected component (sorted indices) of each agent in the interaction graph."""
-    n = len(neighbours)
-    label = -np.ones(n, dtype=int)
-    comps: list[np.ndarray] = []
-    for s in range(n):
-        if label[s] >= 0:
-            continue
-        stack, comp = [s], []
-        label[s] = len(comps)
-        while stack:
-            k = stack.pop()
-            comp.append(k)
-            for j in neighbours[k]:
-                if label[j] < 0:
-                    label[j] = len(comps)
-                    stack.append(int(j))
-        comps.append(np.array(sorted(comp)))
-    return [comps[label[i]] for i in range(n)]

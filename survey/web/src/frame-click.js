@@ -189,10 +189,12 @@ var jsPsychFrameClick = (function (jspsych) {
       });
     }
 
-    /** Data-only simulation: a click on a random visible arrow, same data shape. */
+    /** Data-only simulation: a click on a random visible arrow, same data shape
+     *  (drawn with jsPsych's generator, so jsPsych.randomization.setSeed makes it repeatable). */
     simulate(trial, simulation_mode, simulation_options, load_callback) {
+      load_callback();  // the trial's on_load runs as in a real trial
       const pos = lastFramePositions(trial.video_json);
-      const i = Math.floor(Math.random() * pos.arrows.length);
+      const i = this.jsPsych.randomization.randomInt(0, pos.arrows.length - 1);
       const data = { arrow: pos.arrows[i], click_x: pos.x[i], click_y: pos.y[i], n_clicks: 1, rt: 1000 };
       Object.assign(data, simulation_options.data || {});
       this.jsPsych.finishTrial(data);
