@@ -7,17 +7,23 @@ line (``"id": "exp1"`` … the Makefile greps these ids).
 
 Selection procedure (deterministic, no randomness; :func:`select_experiments`)
 ------------------------------------------------------------------------------
-1. **Candidates.**  Every pedestrian of the listed scenes whose whole track fits a window that
-   starts :data:`LEAD_S` before it appears and lasts :data:`WINDOW_S`, leaving at least
-   :data:`SLACK_S` after it leaves (so a robot a little slower than the human still arrives);
-   who walks (mean speed in [:data:`MIN_SPEED`, :data:`MAX_SPEED`] m/s), travels at least
-   :data:`MIN_DISPLACEMENT_M` start→end, starts and ends off static obstacles, and shares the
-   window with at least :data:`MIN_OTHERS` other people and at most :data:`MAX_PEOPLE` people
-   in all.  The cap keeps a GT run within the speed budget: the game has one best response of
-   2401 strategies per agent and sweep, and a 40–70-person students03 window costs 2–8 s per
-   2 Hz cycle (≈ 80 s for one run), while zara windows cost < 0.1 s.  With the cap every
-   students03 window drops out (its quietest has 41 people); the paper's survey videos all
-   show one "particular scenario" (Results, survey), a zara-like street.
+1. **Candidates.**  The survey video of an experiment is its window, and the circled agent
+   must be on screen for most of it, so each candidate is one pedestrian of the listed scenes
+   with the window placed around it: the window opens :data:`LEAD_S` before the pedestrian
+   appears and lasts :data:`WINDOW_S`.  Eligible are pedestrians whose whole track fits that
+   window leaving at least :data:`SLACK_S` after it leaves (so a robot somewhat slower than
+   the human still arrives; this also bounds the time in view by WINDOW_S − LEAD_S − SLACK_S
+   = 11.5 s); who are annotated for at least :data:`MIN_IN_VIEW_S` (most of the clip); who
+   walk (mean speed in [:data:`MIN_SPEED`, :data:`MAX_SPEED`] m/s, at most
+   :data:`MAX_PAUSED_FRAC` of their steps slower than :data:`STANDING_SPEED`); who travel at
+   least :data:`MIN_DISPLACEMENT_M` start→end (through the scene, not around one spot); who
+   start and end off static obstacles; and whose window holds at least :data:`MIN_OTHERS`
+   other people and at most :data:`MAX_PEOPLE` people in all.  The cap is about the robot,
+   not speed: with the vectorised GT planner a 60-person students03 run takes ≈ 4 s and a
+   77-person one ≈ 7 s (measured), but in the 77-person windows the GT robot did not reach
+   its goal inside the window (students03 30.72 s, pedestrian 88), while every window of up to
+   60 people was reached by both planners.  The earlier 30-person cap (from a slower GT)
+   excluded students03 entirely; its quietest windows now qualify.
 2. **Features** of each candidate window: number of people present, and the motion pattern
    of the others relative to the selected pedestrian's direction — fractions walking the same
    way (|Δ| < 45°), the opposite way (> 135°), crossing (45–135°), and standing
@@ -49,12 +55,14 @@ CONFIG_PATH = REPO_ROOT / "scenes" / "experiments.json"
 DEFAULT_SCENES = ("zara01", "zara02", "students03")
 N_EXPERIMENTS = 7
 WINDOW_S = 15.0          #: paper: "about 15 seconds each"
-LEAD_S = 1.0             #: the window opens this long before the selected pedestrian appears
-SLACK_S = 4.0            #: time left in the window after the pedestrian leaves
+LEAD_S = 0.5             #: the window opens this long before the selected pedestrian appears
+SLACK_S = 3.0            #: time left in the window after the pedestrian leaves
+MIN_IN_VIEW_S = 10.0     #: the circled pedestrian is annotated this long inside the window
 MIN_SPEED, MAX_SPEED = 0.6, 1.8  #: walking, not standing or running (m/s)
-MIN_DISPLACEMENT_M = 4.0
+MIN_DISPLACEMENT_M = 8.0  #: start→end: it walks through the scene, not around one spot
+MAX_PAUSED_FRAC = 0.2    #: at most this share of its frames slower than STANDING_SPEED
 MIN_OTHERS = 2
-MAX_PEOPLE = 30          #: see step 1 of the procedure (GT planner cost)
+MAX_PEOPLE = 60          #: see step 1 of the procedure (denser: GT misses its goal)
 STANDING_SPEED = 0.3
 INTERACTION_M = 2.0
 MODES = ("replace", "add")
@@ -208,17 +216,22 @@ def _known_scene_ids() -> set[str]:
 # --- the selection procedure (pure, on track tables) ----------------------------------------
 
 def track_summary(tracks: pd.DataFrame) -> pd.DataFrame:
-    """Per agent: first/last time, duration, start/end position, path length, mean speed."""
+    """Per agent: first/last time, duration, start/end position, path length, mean speed and
+    the fraction of its steps slower than :data:`STANDING_SPEED` (``frac_paused``)."""
     df = tracks.sort_values(["agent_id", "frame"], kind="stable")
     xy = df[["x_m", "y_m"]].to_numpy(float)
     same = np.r_[False, df["agent_id"].to_numpy()[1:] == df["agent_id"].to_numpy()[:-1]]
     step = np.where(same, np.r_[0.0, np.linalg.norm(np.diff(xy, axis=0), axis=1)], 0.0)
-    df = df.assign(step=step)
+    dt = np.where(same, np.r_[np.inf, np.diff(df["time_s"].to_numpy(float))], np.inf)
+    # a step slower than STANDING_SPEED counts as paused (the first row of a track has no step)
+    paused = np.where(same, step / np.where(dt > 0, dt, np.inf) < STANDING_SPEED, np.nan)
+    df = df.assign(step=step, paused=paused)
     g = df.groupby("agent_id", sort=True)
     s = pd.DataFrame({
         "t_first": g["time_s"].min(), "t_last": g["time_s"].max(),
         "x0": g["x_m"].first(), "y0": g["y_m"].first(),
-        "x1": g["x_m"].last(), "y1": g["y_m"].last(), "length": g["step"].sum()})
+        "x1": g["x_m"].last(), "y1": g["y_m"].last(), "length": g["step"].sum(),
+        "frac_paused": g["paused"].mean().fillna(1.0)})
     s["duration"] = s["t_last"] - s["t_first"]
     s["displacement"] = np.hypot(s["x1"] - s["x0"], s["y1"] - s["y0"])
     s["speed"] = s["length"] / s["duration"].where(s["duration"] > 0)
@@ -269,8 +282,9 @@ def candidates(scene_id: str, tracks: pd.DataFrame, fps: float, obstacles=None) 
     t_begin = tracks["time_s"].min()
     start = s["t_first"] - LEAD_S
     ok = ((start >= t_begin) & (start + WINDOW_S <= t_end)
-          & (s["t_last"] <= start + WINDOW_S - SLACK_S)
-          & s["speed"].between(MIN_SPEED, MAX_SPEED) & (s["displacement"] >= MIN_DISPLACEMENT_M))
+          & (s["t_last"] <= start + WINDOW_S - SLACK_S) & (s["duration"] >= MIN_IN_VIEW_S)
+          & s["speed"].between(MIN_SPEED, MAX_SPEED) & (s["displacement"] >= MIN_DISPLACEMENT_M)
+          & (s["frac_paused"] <= MAX_PAUSED_FRAC))
     if obstacles is not None and obstacles.grid.any():
         for col in (("x0", "y0"), ("x1", "y1")):
             ok &= ~obstacles.occupied(s[list(col)].to_numpy(float))
@@ -281,7 +295,11 @@ def candidates(scene_id: str, tracks: pd.DataFrame, fps: float, obstacles=None) 
         if feats["n_people"] - 1 < MIN_OTHERS or feats["n_people"] > MAX_PEOPLE:
             continue
         rows.append({"scene": scene_id, "target": int(agent), "start_s": t0,
-                     "duration_s": WINDOW_S, "mean_speed": float(s.at[agent, "speed"]), **feats})
+                     "duration_s": WINDOW_S, "mean_speed": float(s.at[agent, "speed"]),
+                     "in_view_s": float(s.at[agent, "duration"]),
+                     "distance_m": float(s.at[agent, "length"]),
+                     "displacement_m": float(s.at[agent, "displacement"]),
+                     "frac_paused": float(s.at[agent, "frac_paused"]), **feats})
     return pd.DataFrame(rows)
 
 
@@ -329,7 +347,8 @@ def format_config(selected: pd.DataFrame, scenes: tuple[str, ...],
                 "The other fields describe the window and are informative only.",
         "procedure": {"scenes": list(scenes), "window_s": WINDOW_S, "lead_s": LEAD_S,
                       "slack_s": SLACK_S, "speed_range_mps": [MIN_SPEED, MAX_SPEED],
-                      "min_displacement_m": MIN_DISPLACEMENT_M, "min_others": MIN_OTHERS,
+                      "min_in_view_s": MIN_IN_VIEW_S, "min_displacement_m": MIN_DISPLACEMENT_M,
+                      "max_paused_frac": MAX_PAUSED_FRAC, "min_others": MIN_OTHERS,
                       "max_people": MAX_PEOPLE,
                       "standing_speed_mps": STANDING_SPEED, "interaction_m": INTERACTION_M,
                       "candidates_per_scene": n_candidates or {}},
@@ -346,6 +365,9 @@ def format_config(selected: pd.DataFrame, scenes: tuple[str, ...],
                "n_people": int(r["n_people"]), "pattern": pattern_label(r),
                "n_interactions": int(r["n_interactions"]),
                "mean_speed_mps": round(float(r["mean_speed"]), 3),
+               "target_in_view_s": round(float(r["in_view_s"]), 2),
+               "target_distance_m": round(float(r["distance_m"]), 2),
+               "target_displacement_m": round(float(r["displacement_m"]), 2),
                "frac_same": round(float(r["frac_same"]), 3),
                "frac_opposite": round(float(r["frac_opposite"]), 3),
                "frac_crossing": round(float(r["frac_crossing"]), 3),

@@ -11,7 +11,9 @@ predicts every pedestrian with
   (:func:`pipeline.model.game.solve_perspective`) — and ``GT (Nash)`` — one sequential
   best-response equilibrium for everyone (:func:`pipeline.model.game.play`);
 * ``CV`` — constant velocity, the last observed step (Schöller et al. 2020);
-* ``Linear`` — a least-squares straight line through the 8 observed positions.
+* ``Linear`` — a least-squares straight line through the 8 observed positions;
+* ``GT (Nash β=…)`` — a sensitivity analysis of the Nash reading with smaller vital spaces
+  (``--beta-sensitivity``), labelled as such in the table.
 
 All pedestrians present at the last observed frame (and the one before, for a velocity)
 take part in the game, whether or not they are evaluated.  No static obstacles are used:
@@ -109,13 +111,22 @@ class SceneResult:
     games: dict[str, list[FrameGame]]
 
 
+def sensitivity_name(beta: float) -> str:
+    """Row name of the β-sensitivity variant of the Nash reading."""
+    return f"GT (Nash β={beta:.2f})"
+
+
 def evaluate_scene(scene: str, params: ModelParams, methods=METHODS, progress: bool = True,
-                   max_frames: int | None = None) -> SceneResult:
-    """ADE/FDE of every method on one benchmark scene."""
+                   max_frames: int | None = None, betas: tuple[float, ...] = ()) -> SceneResult:
+    """ADE/FDE of every method (and of the Nash reading at each β in ``betas``) on one scene."""
+    variants = {m: (GAME_METHODS[m], params) for m in methods if m in GAME_METHODS}
+    for b in betas:
+        variants[sensitivity_name(b)] = (play, params.with_(beta_m=float(b)))
+    methods = tuple(methods) + tuple(sensitivity_name(b) for b in betas)
     from tqdm import tqdm
 
     errs: dict[str, list] = {m: [] for m in methods}
-    games: dict[str, list[FrameGame]] = {m: [] for m in methods if m in GAME_METHODS}
+    games: dict[str, list[FrameGame]] = {m: [] for m in variants}
     n_windows = 0
     times = STEP_S * np.arange(1, PRED_LEN + 1)
     for bf in load_benchmark(scene):
@@ -133,12 +144,13 @@ def evaluate_scene(scene: str, params: ModelParams, methods=METHODS, progress: b
                 elif m == "Linear":
                     pred = predict_linear(obs)
                 else:
+                    solver, prm = variants[m]
                     key = (m, w.obs_frame_index)
                     if key not in cache:
-                        cache[key] = game_at_frame(bf, w.obs_frame_index, params, GAME_METHODS[m])
+                        cache[key] = game_at_frame(bf, w.obs_frame_index, prm, solver)
                         games[m].append(cache[key])
                     fg = cache[key]
-                    pred = np.stack([interpolate_path(fg.paths[int(i)], params.dt_s, times)
+                    pred = np.stack([interpolate_path(fg.paths[int(i)], prm.dt_s, times)
                                      for i in w.ped_ids])
                 errs[m].append(displacement_errors(pred, fut))
     out = {m: (np.concatenate([e[0] for e in errs[m]]), np.concatenate([e[1] for e in errs[m]]))
@@ -146,9 +158,10 @@ def evaluate_scene(scene: str, params: ModelParams, methods=METHODS, progress: b
     return SceneResult(scene, out, n_windows, games)
 
 
-def table_rows(results: list[SceneResult], methods=METHODS) -> list[dict]:
+def table_rows(results: list[SceneResult], methods=None) -> list[dict]:
     """Rows of ade_fde.csv: one per method × scene, plus the unweighted AVG over scenes."""
     rows = []
+    methods = list(results[0].errors) if methods is None else methods
     for m in methods:
         ades, fdes = [], []
         for r in results:
@@ -180,7 +193,8 @@ def rows_to_csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def rows_to_markdown(rows: list[dict], scenes: list[str], params: ModelParams) -> str:
+def rows_to_markdown(rows: list[dict], scenes: list[str], params: ModelParams,
+                     beta_p1: float | None = None) -> str:
     cols = scenes + ["AVG"]
     by = {(r["method"], r["scene"]): r for r in rows}
     methods = list(dict.fromkeys(r["method"] for r in rows))
@@ -199,11 +213,20 @@ def rows_to_markdown(rows: list[dict], scenes: list[str], params: ModelParams) -
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
     lines += ["", f"Published constant velocity for comparison ({PUBLISHED_CV_SOURCE}): "
               "1.00/2.23, 0.32/0.62, 0.52/1.17, 0.43/0.96, 0.33/0.73, AVG 0.52/1.14.", ""]
+    if any("β=" in m for m in methods):
+        lines += ["Rows `GT (Nash β=…)` are a sensitivity analysis: the same model with a smaller vital "
+                  "space than the paper's data estimate (5th percentile of stranger nearest-neighbour "
+                  f"distances, {params.beta_m} m"
+                  + ("" if beta_p1 is None else f"; the 1st percentile is {beta_p1:.2f} m") +
+                  ").  Those values were looked at after seeing the test results, so they are not a "
+                  "fair headline comparison.", ""]
     for m in methods:
         if (m, scenes[0]) in by and "converged_fraction" in by[(m, scenes[0])]:
             conv = ", ".join(f"{c} {by[(m, c)]['converged_fraction']:.3f}" for c in scenes)
-            lines.append(f"- {m}: fraction of games that converged (Nash equilibrium within "
-                         f"{params.max_iterations} sweeps): {conv}.")
+            what = ("every agent's own game reached a Nash equilibrium" if m == "GT (Alg. 1)"
+                    else "sequential best response reached a Nash equilibrium")
+            lines.append(f"- {m}: fraction of frames where {what} within "
+                         f"{params.max_iterations} sweeps: {conv}.")
     return "\n".join(lines) + "\n"
 
 
@@ -272,6 +295,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="comma-separated benchmark scenes (default: all five)")
     parser.add_argument("--methods", default=",".join(METHODS),
                         help=f"comma-separated methods from: {', '.join(METHODS)}")
+    parser.add_argument("--beta-sensitivity", default="0.30,0.45",
+                        help="comma-separated β values for extra 'GT (Nash β=…)' rows ('' for none)")
     parser.add_argument("--max-windows", type=int, default=None,
                         help="evaluate only the first N windows of each file (quick checks)")
     parser.add_argument("--no-figure", action="store_true", help="skip the Fig. 7-like figure")
@@ -285,14 +310,24 @@ def main(argv: list[str] | None = None) -> int:
     for m in methods:
         if m not in METHODS:
             raise InputError(f"unknown method {m!r}; choose from {', '.join(METHODS)}", field="--methods")
+    try:
+        betas = tuple(float(b) for b in args.beta_sensitivity.split(",") if b.strip())
+    except ValueError:
+        raise InputError(f"not a list of numbers: {args.beta_sensitivity!r}", field="--beta-sensitivity") from None
+    if any(b <= 0 for b in betas):
+        raise InputError("β values must be > 0", field="--beta-sensitivity")
     params = load_params()
-    results = [evaluate_scene(s, params, methods, progress=sys.stderr.isatty(), max_frames=args.max_windows)
-               for s in scenes]
-    rows = table_rows(results, methods)
+    results = [evaluate_scene(s, params, methods, progress=sys.stderr.isatty(), max_frames=args.max_windows,
+                              betas=betas) for s in scenes]
+    rows = table_rows(results)
     out = build_dir(args.build) / "validation"
     if not args.no_figure:
         figure_fig7(out / "fig7_validation.png", params)
-    write_text(out / "ade_fde.md", rows_to_markdown(rows, scenes, params))
+    beta_p1 = None
+    if betas:
+        from pipeline.model.estimate import pooled_samples
+        beta_p1 = float(np.percentile(pooled_samples().nongroup_nn, 1.0))
+    write_text(out / "ade_fde.md", rows_to_markdown(rows, scenes, params, beta_p1))
     write_text(out / "ade_fde.csv", rows_to_csv(rows))
     for r in rows:
         if r["scene"] == "AVG":

@@ -76,12 +76,13 @@ def test_model_equals_cv_for_walkers_that_never_meet():
 
 
 def test_cli_writes_table_and_figure(tmp_path):
-    rc = V.main(["--build", str(tmp_path), "--scenes", "hotel", "--max-windows", "30"])
+    rc = V.main(["--build", str(tmp_path), "--scenes", "hotel", "--max-windows", "30",
+                 "--beta-sensitivity", "0.3"])
     assert rc == 0
     out = tmp_path / "validation"
-    text = (out / "ade_fde.csv").read_text().splitlines()
+    text = (out / "ade_fde.csv").read_text(encoding="utf-8").splitlines()
     assert text[0].startswith("method,scene,ade_m,fde_m")
-    assert {ln.split(",")[0] for ln in text[1:]} == set(V.METHODS)
+    assert {ln.split(",")[0] for ln in text[1:]} == set(V.METHODS) | {V.sensitivity_name(0.3)}
     assert "| GT (Nash) |" in (out / "ade_fde.md").read_text()
     assert (out / "fig7_validation.png").stat().st_size > 10_000
 

@@ -152,7 +152,11 @@ def estimate_parameters(samples: DistanceSamples | None = None) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import argparse
     import json
+    argparse.ArgumentParser(prog="python -m pipeline.model.estimate",
+                            description="Print β and the group thresholds estimated from UCY/ETH "
+                                        "(the values scenes/model.json records).").parse_args(argv)
     print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v)
                       for k, v in estimate_parameters().items()}, indent=2))
     return 0
