@@ -15,6 +15,9 @@ PY := $(VENV)/bin/python
 SEED ?= 20240601
 PARTICIPANTS ?= 691
 export TURINGWALK_BUILD := $(BUILD)
+# Independent targets (the 21 runs, validation beside rendering) use every core by default.
+NPROC := $(shell nproc 2>/dev/null || echo 2)
+MAKEFLAGS += -j$(NPROC) --output-sync=target
 
 STAMP := $(BUILD)/.stamps
 CONDITIONS := HO GT VFH

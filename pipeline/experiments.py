@@ -10,20 +10,22 @@ Selection procedure (deterministic, no randomness; :func:`select_experiments`)
 1. **Candidates.**  The survey video of an experiment is its window, and the circled agent
    must be on screen for most of it, so each candidate is one pedestrian of the listed scenes
    with the window placed around it: the window opens :data:`LEAD_S` before the pedestrian
-   appears and lasts :data:`WINDOW_S`.  Eligible are pedestrians whose whole track fits that
+   appears (rounded down to the frame grid: 13 frames, 0.52 s, at 25 fps) and lasts
+   :data:`WINDOW_S`.  Eligible are pedestrians whose whole track fits that
    window leaving at least :data:`SLACK_S` after it leaves (so a robot somewhat slower than
    the human still arrives; this also bounds the time in view by WINDOW_S − LEAD_S − SLACK_S
-   = 11.5 s); who are annotated for at least :data:`MIN_IN_VIEW_S` (most of the clip); who
+   ≈ 11.5 s); who are annotated for at least :data:`MIN_IN_VIEW_S` (most of the clip); who
    walk (mean speed in [:data:`MIN_SPEED`, :data:`MAX_SPEED`] m/s, at most
    :data:`MAX_PAUSED_FRAC` of their steps slower than :data:`STANDING_SPEED`); who travel at
    least :data:`MIN_DISPLACEMENT_M` start→end (through the scene, not around one spot); who
    start and end off static obstacles; and whose window holds at least :data:`MIN_OTHERS`
    other people and at most :data:`MAX_PEOPLE` people in all.  The cap is about the robot,
-   not speed: with the vectorised GT planner a 60-person students03 run takes ≈ 4 s and a
-   77-person one ≈ 7 s (measured), but in the 77-person windows the GT robot did not reach
-   its goal inside the window (students03 30.72 s, pedestrian 88), while every window of up to
-   60 people was reached by both planners.  The earlier 30-person cap (from a slower GT)
-   excluded students03 entirely; its quietest windows now qualify.
+   not speed: with the vectorised GT planner a 60-person students03 run takes ≈ 2–4 s and a
+   77-person one ≈ 7 s (measured), but with a cap of 80 the procedure picks two 77-person
+   students03 windows and in one of them (30.72 s, pedestrian 88) the GT robot does not reach
+   its goal inside the window; with the cap at 60 both planners reach their goals in all
+   seven.  The earlier 30-person cap (from a slower GT) excluded students03 entirely; its
+   quietest windows now qualify (5 of its 12 otherwise eligible windows).
 2. **Features** of each candidate window: number of people present, and the motion pattern
    of the others relative to the selected pedestrian's direction — fractions walking the same
    way (|Δ| < 45°), the opposite way (> 135°), crossing (45–135°), and standing
@@ -280,7 +282,9 @@ def candidates(scene_id: str, tracks: pd.DataFrame, fps: float, obstacles=None) 
     s = track_summary(tracks)
     t_end = tracks["time_s"].max()
     t_begin = tracks["time_s"].min()
-    start = s["t_first"] - LEAD_S
+    # window start on the frame grid, at least LEAD_S before the pedestrian appears (rounding
+    # to the nearest frame would give 0.48 or 0.52 s alternately: LEAD_S is 12.5 frames)
+    start = np.floor((s["t_first"] - LEAD_S) * fps + 1e-6) / fps
     ok = ((start >= t_begin) & (start + WINDOW_S <= t_end)
           & (s["t_last"] <= start + WINDOW_S - SLACK_S) & (s["duration"] >= MIN_IN_VIEW_S)
           & s["speed"].between(MIN_SPEED, MAX_SPEED) & (s["displacement"] >= MIN_DISPLACEMENT_M)
@@ -290,7 +294,7 @@ def candidates(scene_id: str, tracks: pd.DataFrame, fps: float, obstacles=None) 
             ok &= ~obstacles.occupied(s[list(col)].to_numpy(float))
     rows = []
     for agent in s.index[ok]:
-        t0 = float(np.round((s.at[agent, "t_first"] - LEAD_S) * fps) / fps)
+        t0 = float(start.at[agent])
         feats = window_features(tracks, s, int(agent), t0, t0 + WINDOW_S)
         if feats["n_people"] - 1 < MIN_OTHERS or feats["n_people"] > MAX_PEOPLE:
             continue

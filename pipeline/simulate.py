@@ -171,8 +171,33 @@ def run_robot(planner, replay: Replay, *, start: np.ndarray, goal: np.ndarray, s
         if np.hypot(*v) > 1e-9:
             heading = float(np.arctan2(v[1], v[0]))
         k += 1
+    if reached is not None:
+        out_f, out_xy = _walk_out(out_f, out_xy, goal, speed=float(speed), fps=fps,
+                                  last_frame=int(frames[-1]))
     return RobotResult(np.asarray(out_f, dtype=np.int64), np.asarray(out_xy, float).reshape(-1, 2),
                        reached, cycles)
+
+
+def _walk_out(out_f: list, out_xy: list, goal: np.ndarray, *, speed: float, fps: float,
+              last_frame: int) -> tuple[list, list]:
+    """Finish the last ≤ 0.3 m to the goal in a straight line at ``speed``.
+
+    The goal is where the replaced pedestrian left the scene (often the image border).  A robot
+    that vanished on arrival, 0.3 m short of it and inside the picture, would give itself away
+    in the videos; pedestrians disappear where they leave.  The metrics stop at arrival anyway.
+    """
+    p = np.asarray(out_xy[-1], float)
+    gap = goal - p
+    dist = float(np.hypot(*gap))
+    step = max(speed, 1e-6) / fps
+    n = int(np.ceil(dist / step - 1e-9))
+    f_reached = int(out_f[-1])
+    for m in range(1, n + 1):
+        if f_reached + m > last_frame:
+            break
+        out_f.append(f_reached + m)
+        out_xy.append(p + gap * min(1.0, m * step / dist))
+    return out_f, out_xy
 
 
 def first_reach(frames: np.ndarray, xy: np.ndarray, goal: np.ndarray,

@@ -46,6 +46,15 @@ def test_committed_config_is_what_the_procedure_selects(extracted_build):
         f0, f1 = exp.frames(sc.fps)
         # the selected pedestrian enters and leaves inside its window, with the slack left
         assert tr.frame.min() >= f0 and tr.frame.max() <= f1 - X.SLACK_S * sc.fps + 1
+        # the window is placed around it: it enters LEAD_S (+ < 1 frame of rounding) in ...
+        assert X.LEAD_S <= (tr.frame.min() - f0) / sc.fps < X.LEAD_S + 1 / sc.fps
+        # ... is on screen for most of the clip, and walks through the scene
+        in_view = (tr.frame.max() - tr.frame.min()) / sc.fps
+        assert in_view >= X.MIN_IN_VIEW_S and in_view / exp.duration_s >= 2 / 3
+        xy = tr.sort_values("frame")[["x_m", "y_m"]].to_numpy()
+        assert np.hypot(*(xy[-1] - xy[0])) >= X.MIN_DISPLACEMENT_M
+        assert exp.info["target_in_view_s"] == pytest.approx(in_view, abs=0.01)
+        assert exp.info["n_people"] <= X.MAX_PEOPLE
 
 
 def test_window_features_hand_built():
@@ -66,6 +75,36 @@ def test_window_features_hand_built():
     assert f["n_interactions"] == 1
     assert X.pattern_label(f) == "mixed"
     assert s.loc[1, "speed"] == pytest.approx(1.0) and s.loc[1, "displacement"] == pytest.approx(99 / 25)
+
+
+def test_paused_fraction_and_candidate_filters_hand_built():
+    """A walker who stands still half the time, one too short, one fine: only the last passes."""
+    fps = 25.0
+
+    def track(agent, f0, xs):
+        f = f0 + np.arange(len(xs))
+        return pd.DataFrame({"frame": f, "time_s": f / fps, "agent_id": agent,
+                             "x_m": np.asarray(xs, float), "y_m": 0.0 * f + agent})
+    n = int(10.5 * fps)                                  # 10.5 s in view
+    walk = np.arange(n) * 1.2 / fps                      # 1.2 m/s, 12.6 m
+    stop_go = np.r_[np.zeros(n // 2), np.arange(n - n // 2) * 2.4 / fps]  # half the time still
+    short = np.arange(int(6 * fps)) * 1.4 / fps          # only 6 s in view
+    bg = [track(a, 0, np.full(int(40 * fps), 1.0 * a)) for a in (10, 11)]  # two standing others
+    tr = pd.concat([track(1, 100, walk), track(2, 100, stop_go), track(3, 100, short), *bg],
+                   ignore_index=True)
+    s = X.track_summary(tr)
+    assert s.loc[1, "frac_paused"] == pytest.approx(0.0)
+    # n//2 zero steps after the first row, of n-1 steps
+    assert s.loc[2, "frac_paused"] == pytest.approx((n // 2) / (n - 1))
+    assert s.loc[10, "frac_paused"] == pytest.approx(1.0)
+    c = X.candidates("toy", tr, fps)
+    assert c["target"].tolist() == [1]
+    row = c.iloc[0]
+    assert row["start_s"] == pytest.approx(87 / fps)  # 100 frames − 12.5, down to the frame grid
+    assert row["in_view_s"] == pytest.approx((n - 1) / fps)
+    assert row["distance_m"] == pytest.approx((n - 1) * 1.2 / fps)
+    # others in its window: 2 and 3 walk the same way, 10 and 11 stand
+    assert row["n_people"] == 5 and row["frac_same"] == 0.5 and row["frac_standing"] == 0.5
 
 
 def _write(tmp_path, **fields):

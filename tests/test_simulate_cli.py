@@ -76,9 +76,13 @@ def test_ho_and_vfh_runs_write_the_contract(build):
                 "recording"):
         assert key in info
     assert info["success"] and info["planner"] == "VFH" and info["target_agent"] == 0
-    last = vfh[vfh.agent_id == 0].iloc[-1]
-    assert np.hypot(last.x_m - info["goal"][0], last.y_m - info["goal"][1]) <= 0.3
-    assert last.time_s == pytest.approx(info["reached_goal_time_s"])
+    rob = vfh[vfh.agent_id == 0]
+    at = rob[np.isclose(rob.time_s, info["reached_goal_time_s"])].iloc[0]
+    assert np.hypot(at.x_m - info["goal"][0], at.y_m - info["goal"][1]) <= 0.3
+    # after arriving it walks on to the goal (where the pedestrian left) and vanishes there
+    last = rob.iloc[-1]
+    assert last.time_s > info["reached_goal_time_s"]
+    assert np.hypot(last.x_m - info["goal"][0], last.y_m - info["goal"][1]) < 1e-6
     assert info["recording"] == str(b / "rerun/run_VFH_cli1.rrd")
     from rerun.chunk import RrdReader
 

@@ -90,7 +90,10 @@ def test_robot_replaces_the_pedestrian_and_reaches_its_goal_on_time():
     assert info["success"] and robot.reached_frame == 194
     assert info["reached_goal_time_s"] == pytest.approx(194 / 25)
     rob = traj[traj.agent_id == ROBOT_ID]
-    assert rob.frame.min() == 25 and rob.frame.max() == 194
+    # after arriving (x = 169/25 · 8/7 = 7.7257 m) it walks the last 0.2743 m to the goal at
+    # 8/7 m/s, i.e. 6 frames of 0.0457 m, and vanishes where the pedestrian left: frame 200
+    assert rob.frame.min() == 25 and rob.frame.max() == 200
+    np.testing.assert_allclose(rob[["x_m", "y_m"]].to_numpy()[-1], [8.0, 0.0], atol=1e-9)
     np.testing.assert_allclose(rob[["x_m", "y_m"]].iloc[0], [0, 0])
     np.testing.assert_allclose(rob.x_m.to_numpy(), (rob.frame.to_numpy() - 25) / 25 * 8 / 7, atol=1e-9)
     assert (traj.is_target == (traj.agent_id == ROBOT_ID)).all()
@@ -148,4 +151,8 @@ def test_run_robot_goal_check_at_every_frame():
     res = run_robot(Fast(), rp, start=np.zeros(2), goal=np.array([3.0, 0.0]), speed=1.0,
                     heading=0.0, start_frame=0, end_frame=374, rng=np.random.default_rng(0))
     # x(f) = 0.4 f; first f with |3 - 0.4 f| <= 0.3 is f = 7 (2.8 m)
-    assert res.reached_frame == 7 and res.xy[-1, 0] == pytest.approx(2.8)
+    assert res.reached_frame == 7 and res.xy[res.frames == 7][0, 0] == pytest.approx(2.8)
+    # then it walks the last 0.2 m to the goal at its nominal 1 m/s: 0.04 m a frame, 5 frames
+    assert res.frames[-1] == 12
+    np.testing.assert_allclose(res.xy[-1], [3.0, 0.0])
+    np.testing.assert_allclose(res.xy[res.frames > 7, 0], [2.84, 2.88, 2.92, 2.96, 3.0])
