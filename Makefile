@@ -14,6 +14,9 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 SEED ?= 20240601
 PARTICIPANTS ?= 691
+# Planner driving the robot in the GT / VFH slots: GT, VFH or your own 'package.module:Class'.
+GT_PLANNER ?= GT
+VFH_PLANNER ?= VFH
 export TURINGWALK_BUILD := $(BUILD)
 # Independent targets (the 21 runs, validation beside rendering) use every core by default.
 NPROC := $(shell nproc 2>/dev/null || echo 2)
@@ -62,8 +65,12 @@ $(BUILD)/validation/ade_fde.csv: $(STAMP)/extract $(MODEL_SRC) pipeline/validati
 
 # --- stage 2b: HO / GT / VFH runs, one target per run (make -j runs them in parallel) -----
 simulate: $(RUNS)
-$(BUILD)/runs/%/trajectories.csv: $(STAMP)/extract $(SIM_SRC)
-	$(PY) -m pipeline simulate --run $* --build $(BUILD)
+$(BUILD)/runs/HO/%/trajectories.csv: $(STAMP)/extract $(SIM_SRC)
+	$(PY) -m pipeline simulate --run HO/$* --build $(BUILD)
+$(BUILD)/runs/GT/%/trajectories.csv: $(STAMP)/extract $(SIM_SRC)
+	$(PY) -m pipeline simulate --run GT/$* --planner $(GT_PLANNER) --build $(BUILD)
+$(BUILD)/runs/VFH/%/trajectories.csv: $(STAMP)/extract $(SIM_SRC)
+	$(PY) -m pipeline simulate --run VFH/$* --planner $(VFH_PLANNER) --build $(BUILD)
 
 metrics: $(BUILD)/metrics.csv
 $(BUILD)/metrics.csv: $(RUNS) pipeline/metrics.py pipeline/metrics_report.py scenes/model.json $(ANALYSIS_SRC)

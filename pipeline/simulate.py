@@ -344,13 +344,27 @@ def main(argv: list[str] | None = None) -> int:
                     help="override the experiment's mode: replace the pedestrian, or add the robot")
     ap.add_argument("--seed", type=int, default=DEFAULT_SEED, help="base seed of the run's generator")
     ap.add_argument("--no-recording", action="store_true", help="skip the rerun recording")
+    ap.add_argument("--planner", default=None, metavar="SPEC",
+                    help="drive this GT/VFH run's robot with another planner: GT, VFH or "
+                         "'package.module:Class' (your own; see pipeline/planners/base.py). "
+                         "The Makefile passes GT_PLANNER / VFH_PLANNER here")
     args = ap.parse_args(argv)
     cond, exp_id = parse_run(args.run)
+    planner = None
+    if args.planner is not None and args.planner != cond:
+        if cond == "HO":
+            raise InputError("HO runs replay the recording and take no planner", field="--planner")
+        from pipeline.planners import get_planner
+        try:
+            planner = get_planner(args.planner)
+        except (ImportError, AttributeError, ValueError, TypeError) as err:
+            raise InputError(f"cannot load planner {args.planner!r}: {err}", field="--planner") from err
     build = build_dir(args.build)
     [(exp, scene)] = load_and_validate(args.config, build, only=exp_id)
     t0 = time.perf_counter()
     try:
-        traj, info, robot = simulate(cond, exp, scene, seed=args.seed, mode=args.mode)
+        traj, info, robot = simulate(cond, exp, scene, planner=planner, seed=args.seed,
+                                     mode=args.mode)
     except RunFailed as err:
         # nothing of this run may survive: remove stale outputs of an earlier attempt too
         shutil.rmtree(build / "runs" / cond / exp_id, ignore_errors=True)
