@@ -36,7 +36,7 @@ RENDER_SRC := $(wildcard render/*.py)
 SURVEY_SRC := $(wildcard survey/*.py) $(shell find survey/web -type f -not -path '*/node_modules/*' 2>/dev/null)
 ANALYSIS_SRC := $(wildcard analysis/*.py)
 
-.PHONY: all venv extract validate simulate metrics render survey synthetic analysis test bench clean help
+.PHONY: FORCE all venv extract validate simulate metrics render survey synthetic analysis test bench clean help
 
 all: extract validate metrics render survey analysis
 	@echo "turingwalk: study regenerated under $(BUILD)/ — open $(BUILD)/analysis/report.html, $(BUILD)/metrics_report.md, $(BUILD)/videos/index.html"
@@ -67,10 +67,14 @@ $(BUILD)/validation/ade_fde.csv: $(STAMP)/extract $(MODEL_SRC) pipeline/validati
 simulate: $(RUNS)
 $(BUILD)/runs/HO/%/trajectories.csv: $(STAMP)/extract $(SIM_SRC)
 	$(PY) -m pipeline simulate --run HO/$* --build $(BUILD)
-$(BUILD)/runs/GT/%/trajectories.csv: $(STAMP)/extract $(SIM_SRC)
+$(BUILD)/runs/GT/%/trajectories.csv: $(STAMP)/extract $(SIM_SRC) $(STAMP)/planner-GT
 	$(PY) -m pipeline simulate --run GT/$* --planner $(GT_PLANNER) --build $(BUILD)
-$(BUILD)/runs/VFH/%/trajectories.csv: $(STAMP)/extract $(SIM_SRC)
+$(BUILD)/runs/VFH/%/trajectories.csv: $(STAMP)/extract $(SIM_SRC) $(STAMP)/planner-VFH
 	$(PY) -m pipeline simulate --run VFH/$* --planner $(VFH_PLANNER) --build $(BUILD)
+# The planner choice is a file whose date changes only when GT_PLANNER / VFH_PLANNER change.
+$(STAMP)/planner-%: FORCE
+	@mkdir -p $(@D); echo '$($*_PLANNER)' | cmp -s - $@ || echo '$($*_PLANNER)' > $@
+FORCE:
 
 metrics: $(BUILD)/metrics.csv
 $(BUILD)/metrics.csv: $(RUNS) pipeline/metrics.py pipeline/metrics_report.py scenes/model.json $(ANALYSIS_SRC)
@@ -102,7 +106,7 @@ $(BUILD)/analysis/report.html: $(BUILD)/survey_data/synthetic/responses.csv $(AN
 test: $(VENV)/.installed
 	$(PY) -m pytest -q -n 2
 
-bench: $(VENV)/.installed $(STAMP)/extract
+bench: $(VENV)/.installed $(STAMP)/extract $(RUNS)
 	@mkdir -p $(BUILD)/bench
 	$(PY) -m pipeline.bench --build $(BUILD)
 	$(PY) -m render.bench --build $(BUILD)

@@ -126,3 +126,33 @@ def test_bad_run_argument(build, capsys):
     assert "unknown condition 'XX'" in capsys.readouterr().err
     assert _run(b, cfg, "GT/nope") == 2
     assert "no experiment 'nope'" in capsys.readouterr().err
+
+
+class StraightToGoal:
+    """A user's own planner: heads straight for the goal at the nominal speed."""
+
+    name = "straight-to-goal"
+
+    def reset(self, *, start, goal, speed, rng):
+        self.goal, self.speed = np.asarray(goal, float), speed
+
+    def plan(self, obs):
+        d = self.goal - obs.robot_position
+        return Command(velocity=d / max(np.hypot(*d), 1e-9) * self.speed)
+
+
+def test_own_planner_in_the_gt_slot(build, capsys):
+    b, cfg = build
+    assert _run(b, cfg, "GT/cli1", "--planner", "test_simulate_cli:StraightToGoal") == 0
+    info = json.loads((b / "runs/GT/cli1/run.json").read_text())
+    assert info["planner"] == "straight-to-goal" and info["condition"] == "GT"
+    rob = pd.read_csv(b / "runs/GT/cli1/trajectories.csv").query("agent_id == 0")
+    xy = rob[["x_m", "y_m"]].to_numpy()
+    # a straight planner's path is a straight line from start to goal: PLR = 1 up to rounding
+    chord = np.hypot(*(xy[-1] - xy[0]))
+    assert np.linalg.norm(np.diff(xy, axis=0), axis=1).sum() == pytest.approx(chord, rel=1e-6)
+    capsys.readouterr()
+    assert _run(b, cfg, "HO/cli1", "--planner", "VFH") == 2
+    assert "HO runs replay the recording" in capsys.readouterr().err
+    assert _run(b, cfg, "GT/cli1", "--planner", "no_such_module:X") == 2
+    assert "cannot load planner" in capsys.readouterr().err
