@@ -75,6 +75,7 @@ $(BUILD)/runs/VFH/%/trajectories.csv: $(STAMP)/extract $(SIM_SRC) $(STAMP)/plann
 $(STAMP)/planner-%: FORCE
 	@mkdir -p $(@D); echo '$($*_PLANNER)' | cmp -s - $@ || echo '$($*_PLANNER)' > $@
 FORCE:
+.SECONDARY: $(STAMP)/planner-GT $(STAMP)/planner-VFH
 
 metrics: $(BUILD)/metrics.csv
 $(BUILD)/metrics.csv: $(RUNS) pipeline/metrics.py pipeline/metrics_report.py scenes/model.json $(ANALYSIS_SRC)
