@@ -19,6 +19,11 @@ All pedestrians present at the last observed frame (and the one before, for a ve
 take part in the game, whether or not they are evaluated.  No static obstacles are used:
 the benchmark files are not all in the frames of our obstacle maps.
 
+The windows are independent, so the work is split into units (scene × file × method × a
+run of windows) played by a process pool (``--jobs``, default all cores) and merged in a
+fixed order: the outputs are byte-identical for any number of jobs.  Nearly all the time is
+in the game itself (:mod:`pipeline.model.game`), on the crowded univ scene.
+
 Outputs: ``BUILD/validation/ade_fde.csv`` (method, scene, ADE, FDE in metres, counts),
 ``ade_fde.md`` (the table) and ``fig7_validation.png`` (real vs model trajectories in a
 zara1 and a univ (students003) window, like the paper's Fig. 7).
@@ -28,8 +33,10 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import os
 import sys
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -116,46 +123,174 @@ def sensitivity_name(beta: float) -> str:
     return f"GT (Nash β={beta:.2f})"
 
 
-def evaluate_scene(scene: str, params: ModelParams, methods=METHODS, progress: bool = True,
-                   max_frames: int | None = None, betas: tuple[float, ...] = ()) -> SceneResult:
-    """ADE/FDE of every method (and of the Nash reading at each β in ``betas``) on one scene."""
-    variants = {m: (GAME_METHODS[m], params) for m in methods if m in GAME_METHODS}
+#: Windows per work unit of a game method.  Small enough that the two univ files (where
+#: nearly all the time goes) split into many units for the pool to balance, large enough
+#: that pickling a unit's inputs and results is negligible next to playing its games.
+CHUNK_WINDOWS = 16
+#: Solvers by name, so a work unit sent to another process names its solver in plain data.
+_SOLVERS = {"perspective": solve_perspective, "play": play}
+
+
+@dataclass(frozen=True)
+class WorkUnit:
+    """One independent piece of the evaluation: one method on a run of windows of one file.
+
+    ``start``/``stop`` index the file's window list (after ``max_frames``); ``solver`` is
+    ``None`` for the closed-form baselines, else a key of ``_SOLVERS`` played with ``params``.
+    """
+
+    scene: str
+    file_index: int
+    method: str
+    start: int
+    stop: int
+    solver: str | None
+    params: ModelParams | None
+    max_frames: int | None
+
+    @property
+    def n_windows(self) -> int:
+        return self.stop - self.start
+
+
+@lru_cache(maxsize=None)
+def _benchmark(scene: str) -> tuple[BenchmarkFile, ...]:
+    """The scene's files, loaded once per process."""
+    return tuple(load_benchmark(scene))
+
+
+@lru_cache(maxsize=None)
+def _windows(scene: str, file_index: int, max_frames: int | None) -> tuple:
+    """The evaluation windows of one file (the first ``max_frames`` if given), once per process."""
+    windows = _benchmark(scene)[file_index].windows()
+    return tuple(windows if max_frames is None else windows[:max_frames])
+
+
+def run_unit(unit: WorkUnit) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[FrameGame]]:
+    """Per-window (ADE, FDE) arrays of ``unit``'s windows, in window order, and the games played.
+
+    Pure in its argument (the benchmark files are read-only inputs), so units can run in
+    any process and any order; :func:`evaluate_scenes` merges them by position.
+    """
+    bf = _benchmark(unit.scene)[unit.file_index]
+    windows = _windows(unit.scene, unit.file_index, unit.max_frames)[unit.start:unit.stop]
+    times = STEP_S * np.arange(1, PRED_LEN + 1)
+    errs, games = [], []
+    for w in windows:
+        obs, fut = w.xy[:, :OBS_LEN], w.xy[:, OBS_LEN:]
+        if unit.method == "CV":
+            pred = predict_cv(obs)
+        elif unit.method == "Linear":
+            pred = predict_linear(obs)
+        else:
+            prm = unit.params
+            # one window per start frame, so each game is played once per window
+            fg = game_at_frame(bf, w.obs_frame_index, prm, _SOLVERS[unit.solver])
+            games.append(fg)
+            pred = np.stack([interpolate_path(fg.paths[int(i)], prm.dt_s, times) for i in w.ped_ids])
+        errs.append(displacement_errors(pred, fut))
+    return errs, games
+
+
+def _scene_units(scene: str, params: ModelParams, methods, max_frames: int | None,
+                 betas: tuple[float, ...], chunk: int) -> tuple[tuple[str, ...], list[WorkUnit], int]:
+    """All methods' names, work units (in merge order) and window count of one scene."""
+    variants: dict[str, tuple[str | None, ModelParams | None]] = {}
+    for m in methods:
+        if m in ("CV", "Linear"):
+            variants[m] = (None, None)
+        else:
+            variants[m] = ("perspective" if GAME_METHODS[m] is solve_perspective else "play", params)
     for b in betas:
-        variants[sensitivity_name(b)] = (play, params.with_(beta_m=float(b)))
-    methods = tuple(methods) + tuple(sensitivity_name(b) for b in betas)
+        variants[sensitivity_name(b)] = ("play", params.with_(beta_m=float(b)))
+    units, n_windows = [], 0
+    for fi in range(len(_benchmark(scene))):
+        nw = len(_windows(scene, fi, max_frames))
+        n_windows += nw
+        for m, (solver, prm) in variants.items():
+            step = nw if solver is None else chunk      # baselines: one cheap unit per file
+            for s in range(0, nw, max(step, 1)):
+                units.append(WorkUnit(scene, fi, m, s, min(s + step, nw), solver, prm, max_frames))
+    return tuple(variants), units, n_windows
+
+
+def _unit_cost(unit: WorkUnit) -> float:
+    """Rough relative cost of a unit, to start the expensive ones first: Σ (agents in the game)²."""
+    if unit.solver is None:
+        return 0.0
+    bf = _benchmark(unit.scene)[unit.file_index]
+    ws = _windows(unit.scene, unit.file_index, unit.max_frames)[unit.start:unit.stop]
+    present = ~np.isnan(bf.xy[:, :, 0])
+    return float(sum(int((present[w.obs_frame_index] & present[w.obs_frame_index - 1]).sum()) ** 2
+                     for w in ws))
+
+
+def _run_units(units: list[WorkUnit], jobs: int, progress: bool) -> list:
+    """Results of ``units`` in the order given, computed by ``jobs`` processes (1: this one)."""
     from tqdm import tqdm
 
-    errs: dict[str, list] = {m: [] for m in methods}
-    games: dict[str, list[FrameGame]] = {m: [] for m in variants}
-    n_windows = 0
-    times = STEP_S * np.arange(1, PRED_LEN + 1)
-    for bf in load_benchmark(scene):
-        windows = bf.windows()
-        if max_frames is not None:
-            windows = windows[:max_frames]
-        n_windows += len(windows)
-        cache: dict[tuple[str, int], FrameGame] = {}
-        for w in tqdm(windows, desc=f"{scene}:{bf.source.split('/')[-1]}", disable=not progress,
-                      file=sys.stderr, leave=False):
-            obs, fut = w.xy[:, :OBS_LEN], w.xy[:, OBS_LEN:]
-            for m in methods:
-                if m == "CV":
-                    pred = predict_cv(obs)
-                elif m == "Linear":
-                    pred = predict_linear(obs)
-                else:
-                    solver, prm = variants[m]
-                    key = (m, w.obs_frame_index)
-                    if key not in cache:
-                        cache[key] = game_at_frame(bf, w.obs_frame_index, prm, solver)
-                        games[m].append(cache[key])
-                    fg = cache[key]
-                    pred = np.stack([interpolate_path(fg.paths[int(i)], prm.dt_s, times)
-                                     for i in w.ped_ids])
-                errs[m].append(displacement_errors(pred, fut))
-    out = {m: (np.concatenate([e[0] for e in errs[m]]), np.concatenate([e[1] for e in errs[m]]))
-           for m in methods}
-    return SceneResult(scene, out, n_windows, games)
+    bar = tqdm(total=sum(u.n_windows for u in units), unit="window", desc="validate",
+               disable=not progress, file=sys.stderr)
+    results: list = [None] * len(units)
+    try:
+        if jobs <= 1 or len(units) <= 1:
+            for k, u in enumerate(units):
+                results[k] = run_unit(u)
+                bar.set_postfix_str(f"{u.scene} {u.method}", refresh=False)
+                bar.update(u.n_windows)
+            return results
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        order = sorted(range(len(units)), key=lambda k: -_unit_cost(units[k]))   # longest first
+        # spawn: workers start clean (no inherited threads or open files), whatever the caller holds
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+            futures = {pool.submit(run_unit, units[k]): k for k in order}
+            for fut in as_completed(futures):
+                k = futures[fut]
+                results[k] = fut.result()
+                bar.set_postfix_str(f"{units[k].scene} {units[k].method}", refresh=False)
+                bar.update(units[k].n_windows)
+        return results
+    finally:
+        bar.close()
+
+
+def evaluate_scenes(scenes, params: ModelParams, methods=METHODS, *, progress: bool = True,
+                    max_frames: int | None = None, betas: tuple[float, ...] = (), jobs: int = 1,
+                    chunk_windows: int = CHUNK_WINDOWS) -> list[SceneResult]:
+    """ADE/FDE of every method (and of the Nash reading at each β in ``betas``) on each scene.
+
+    The work is split into independent units (scene × file × method × run of
+    ``chunk_windows`` windows) run by a pool of ``jobs`` processes; results are merged in
+    the fixed unit order (file, then window), so the arrays — and every number derived from
+    them — are identical for any ``jobs`` and any completion order.
+    """
+    per_scene = [(s, *_scene_units(s, params, methods, max_frames, betas, int(chunk_windows)))
+                 for s in scenes]
+    all_units = [u for _, _, units, _ in per_scene for u in units]
+    results = iter(_run_units(all_units, int(jobs), progress))
+    out = []
+    for scene, names, units, n_windows in per_scene:
+        errs: dict[str, list] = {m: [] for m in names}
+        games: dict[str, list[FrameGame]] = {m: [] for m in names if m not in ("CV", "Linear")}
+        for u in units:
+            e, g = next(results)
+            errs[u.method].extend(e)
+            if u.solver is not None:
+                games[u.method].extend(g)
+        merged = {m: (np.concatenate([e[0] for e in errs[m]]), np.concatenate([e[1] for e in errs[m]]))
+                  for m in names}
+        out.append(SceneResult(scene, merged, n_windows, games))
+    return out
+
+
+def evaluate_scene(scene: str, params: ModelParams, methods=METHODS, progress: bool = True,
+                   max_frames: int | None = None, betas: tuple[float, ...] = (), *, jobs: int = 1,
+                   chunk_windows: int = CHUNK_WINDOWS) -> SceneResult:
+    """ADE/FDE of every method (and of the Nash reading at each β in ``betas``) on one scene."""
+    return evaluate_scenes([scene], params, methods, progress=progress, max_frames=max_frames,
+                           betas=betas, jobs=jobs, chunk_windows=chunk_windows)[0]
 
 
 def table_rows(results: list[SceneResult], methods=None) -> list[dict]:
@@ -300,6 +435,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-windows", type=int, default=None,
                         help="evaluate only the first N windows of each file (quick checks)")
     parser.add_argument("--no-figure", action="store_true", help="skip the Fig. 7-like figure")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                        help="worker processes (default: all cores, %(default)s here); results do not "
+                             "depend on it")
     args = parser.parse_args(argv)
     from pipeline.errors import InputError
     scenes = [s for s in args.scenes.split(",") if s]
@@ -316,9 +454,11 @@ def main(argv: list[str] | None = None) -> int:
         raise InputError(f"not a list of numbers: {args.beta_sensitivity!r}", field="--beta-sensitivity") from None
     if any(b <= 0 for b in betas):
         raise InputError("β values must be > 0", field="--beta-sensitivity")
+    if args.jobs < 1:
+        raise InputError(f"must be at least 1, got {args.jobs}", field="--jobs")
     params = load_params()
-    results = [evaluate_scene(s, params, methods, progress=sys.stderr.isatty(), max_frames=args.max_windows,
-                              betas=betas) for s in scenes]
+    results = evaluate_scenes(scenes, params, methods, progress=sys.stderr.isatty(),
+                              max_frames=args.max_windows, betas=betas, jobs=args.jobs)
     rows = table_rows(results)
     out = build_dir(args.build) / "validation"
     if not args.no_figure:

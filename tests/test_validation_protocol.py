@@ -92,3 +92,28 @@ def test_cli_bad_scene_is_a_clean_error(tmp_path, capsys):
     assert main(["validate", "--build", str(tmp_path), "--scenes", "atlantis"]) == 2
     assert "atlantis" in capsys.readouterr().err
     assert not (tmp_path / "validation").exists()
+
+
+def test_parallel_pool_gives_the_serial_results_exactly():
+    # small chunks so every game method spans several units that finish out of order
+    kw = dict(methods=V.METHODS, progress=False, max_frames=9, betas=(0.3,), chunk_windows=2)
+    p = load_params()
+    serial = V.evaluate_scenes(["hotel", "zara1"], p, jobs=1, **kw)
+    pooled = V.evaluate_scenes(["hotel", "zara1"], p, jobs=2, **kw)
+    assert V.rows_to_csv(V.table_rows(pooled)) == V.rows_to_csv(V.table_rows(serial))
+    for s, q in zip(serial, pooled):
+        assert (s.scene, s.n_windows) == (q.scene, q.n_windows) == (s.scene, 9)
+        for m, (ade, fde) in s.errors.items():
+            assert np.array_equal(q.errors[m][0], ade) and np.array_equal(q.errors[m][1], fde)
+        for m, gs in s.games.items():
+            assert [(g.converged, g.iterations, g.n_agents) for g in q.games[m]] == \
+                   [(g.converged, g.iterations, g.n_agents) for g in gs]
+    # and the unit-by-unit merge reproduces one whole-file pass, window by window
+    whole = V.evaluate_scenes(["hotel"], p, jobs=1, **{**kw, "chunk_windows": 100})[0]
+    for m, (ade, fde) in whole.errors.items():
+        assert np.array_equal(serial[0].errors[m][0], ade) and np.array_equal(serial[0].errors[m][1], fde)
+
+
+def test_cli_rejects_zero_jobs(tmp_path):
+    with pytest.raises(InputError, match="--jobs"):
+        V.main(["--build", str(tmp_path), "--scenes", "hotel", "--jobs", "0"])
