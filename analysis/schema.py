@@ -29,7 +29,6 @@ synthetic panel.
 from __future__ import annotations
 
 import csv
-import json
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,7 +36,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pipeline.errors import InputError
+from pipeline.errors import InputError, read_json
 from pipeline.paths import CONDITIONS, ROBOT_ID
 
 FORMAT_VERSION = 1
@@ -457,9 +456,6 @@ def load_export(participants_csv, responses_csv, key_csv, *, exclude_invalid: bo
     meta_path = Path(participants_csv).with_name("metadata.json")
     metadata = {}
     if meta_path.exists():
-        try:
-            metadata = json.loads(meta_path.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as err:
-            raise InputError(f"invalid JSON: {err.msg}", path=meta_path, line=err.lineno) from err
+        metadata = read_json(meta_path)
     return Export(participants=pdf, responses=rdf, key=kdf, excluded=excluded,
                   problems=problems, metadata=metadata, n_total=len(participants))

@@ -44,3 +44,26 @@ def run_cli(main, argv=None) -> int:
     except InputError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+
+
+def read_json(path, *, missing: str | None = None):
+    """Parse a JSON file, or raise :class:`InputError` naming the file (and line).
+
+    ``missing`` is the message for a file that does not exist (say what produces it);
+    without it a missing file is reported like any other unreadable one.
+    """
+    import json
+
+    path = Path(path)
+    if missing is not None and not path.is_file():
+        raise InputError(missing, path=path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise InputError(f"not valid UTF-8 text: {err.reason}", path=path) from None
+    except OSError as err:
+        raise InputError(f"cannot read: {err.strerror or err}", path=path) from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as err:
+        raise InputError(f"not valid JSON: {err.msg}", path=path, line=err.lineno) from None

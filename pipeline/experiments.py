@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pipeline.errors import InputError
+from pipeline.errors import InputError, read_json
 from pipeline.paths import REPO_ROOT, build_dir
 
 CONFIG_PATH = REPO_ROOT / "scenes" / "experiments.json"
@@ -95,14 +95,8 @@ class Experiment:
 def load_experiments(path: str | Path = CONFIG_PATH) -> list[Experiment]:
     """Parse the config; malformed entries raise :class:`InputError` naming file, line, field."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise InputError(f"cannot read experiment config: {err.strerror}", path=path) from None
-    try:
-        raw = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise InputError(f"invalid JSON: {err.msg}", path=path, line=err.lineno) from None
+    raw = read_json(path, missing="missing experiment config")
+    text = path.read_text(encoding="utf-8")
     entries = raw.get("experiments") if isinstance(raw, dict) else None
     if not isinstance(entries, list) or not entries:
         raise InputError("expected an object with a non-empty list 'experiments'", path=path,

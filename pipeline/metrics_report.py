@@ -30,8 +30,8 @@ import numpy as np
 import pandas as pd
 
 from pipeline import metrics as M
-from pipeline.errors import InputError
-from pipeline.paths import CONDITIONS, REPO_ROOT, build_dir
+from pipeline.errors import InputError, read_json
+from pipeline.paths import CONDITIONS, build_dir
 
 #: The paper's statistics (references.md §1, from the paper's "Analysis of performance metrics").
 PAPER = {
@@ -55,9 +55,9 @@ ALPHA = 0.05
 
 def vital_space() -> float:
     """β of the GT model (``scenes/model.json``), the radius of a vital-space intrusion."""
-    raw = json.loads((REPO_ROOT / "scenes" / "model.json").read_text(encoding="utf-8"))
-    v = raw["beta_m"]
-    return float(v["value"] if isinstance(v, dict) else v)
+    from pipeline.model.params import load_params
+
+    return load_params().beta_m
 
 
 def run_arrays(traj: pd.DataFrame, info: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -86,7 +86,7 @@ def compute_rows(build: Path, experiments, diagonals: dict[str, float], beta: fl
                 if not (run / name).is_file():
                     raise InputError(f"missing run output (run `python -m pipeline simulate --run "
                                      f"{cond}/{exp.id}` first)", path=run / name)
-            info = json.loads((run / "run.json").read_text(encoding="utf-8"))
+            info = read_json(run / "run.json")
             traj = pd.read_csv(run / "trajectories.csv")
             missing = [c for c in ("frame", "agent_id", "x_m", "y_m", "is_target") if c not in traj]
             if missing:

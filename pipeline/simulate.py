@@ -131,7 +131,7 @@ def run_robot(planner, replay: Replay, *, start: np.ndarray, goal: np.ndarray, s
     start = np.asarray(start, float)
     goal = np.asarray(goal, float)
     planner.reset(start=start.copy(), goal=goal.copy(), speed=float(speed), rng=rng)
-    t_start, t_end = start_frame / fps, end_frame / fps
+    t_start = start_frame / fps
     frames = np.arange(start_frame, end_frame + 1)
     ftimes = frames / fps
     out_f, out_xy, cycles = [], [], []

@@ -6,7 +6,6 @@ naming the file, the line and the field, raised before any video is written.
 """
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pipeline.errors import InputError
+from pipeline.errors import InputError, read_json
 
 TRAJECTORY_COLUMNS = ("frame", "time_s", "agent_id", "x_m", "y_m", "is_target")
 #: run.json keys the renderer needs, with the type each must have.
@@ -39,12 +38,7 @@ class Run:
 
 
 def _read_meta(path: Path, condition: str, experiment: str) -> dict:
-    if not path.is_file():
-        raise InputError("missing run file (run `python -m pipeline simulate` first)", path=path)
-    try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        raise InputError(f"not valid JSON: {err.msg}", path=path, line=err.lineno) from None
+    meta = read_json(path, missing="missing run file (run `python -m pipeline simulate` first)")
     if not isinstance(meta, dict):
         raise InputError("expected a JSON object", path=path)
     for key, kind in RUN_KEYS.items():

@@ -23,7 +23,6 @@ import hashlib
 import hmac
 import html
 import io
-import json
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -34,7 +33,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.atomic import atomic_dir
-from pipeline.errors import InputError
+from pipeline.errors import InputError, read_json
 from pipeline.paths import CONDITIONS, REPO_ROOT
 from render import arrows
 from render.headings import smooth_headings
@@ -217,12 +216,7 @@ def load_reference_image(path: str | os.PathLike, image_size: tuple[int, int]) -
 def experiment_ids(config: Path | None = None) -> list[str]:
     """Experiment ids from ``scenes/experiments.json`` (a list, or an object with "experiments")."""
     path = Path(config) if config is not None else REPO_ROOT / "scenes" / "experiments.json"
-    if not path.is_file():
-        raise InputError("missing experiment config", path=path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        raise InputError(f"not valid JSON: {err.msg}", path=path, line=err.lineno) from None
+    data = read_json(path, missing="missing experiment config")
     items = data.get("experiments", data) if isinstance(data, dict) else data
     if not isinstance(items, list) or not all(isinstance(e, dict) and "id" in e for e in items):
         raise InputError("expected a list of objects with an \"id\"", path=path, field="id")

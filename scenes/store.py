@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.atomic import atomic_dir, atomic_path
-from pipeline.errors import InputError
+from pipeline.errors import InputError, read_json
 from scenes.base import TRACK_COLUMNS, ObstacleMap, Scene
 from scenes.obstacles import distance_field
 
@@ -136,10 +136,7 @@ def load_scene(scene_id: str, build: str | Path | None = None) -> Scene:
         if not p.is_file():
             raise InputError(f"scene {scene_id!r} is not extracted (run `python -m pipeline "
                              f"extract --out {build}`)", path=p)
-    try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        raise InputError(f"invalid JSON: {err.msg}", path=meta_path, line=err.lineno) from None
+    meta = read_json(meta_path)
     tracks = pd.read_csv(tpath, dtype={"frame": np.int64, "agent_id": np.int64,
                                        "time_s": float, "x_m": float, "y_m": float})
     obstacles = None

@@ -21,7 +21,7 @@ from pathlib import Path
 # the key's and arrows' columns and sets: one definition, beside the export validator that reads them too
 from analysis.schema import ARROW_COLUMNS, KEY_COLUMNS
 from analysis.schema import KEY_SETS as SETS
-from pipeline.errors import InputError
+from pipeline.errors import InputError, read_json
 from pipeline.paths import CONDITIONS, ROBOT_ID
 
 #: Video ids appear in URLs and HTML: restrict them to a harmless alphabet.
@@ -202,12 +202,7 @@ def load_study(videos_dir: str | Path, *, need_files: bool = True) -> Study:
     last = {}
     for vid in part2 + part3:
         jpath = videos_dir / f"{vid}.json"
-        if not jpath.is_file():
-            raise InputError("per-video JSON missing", path=jpath)
-        try:
-            vj = json.loads(jpath.read_text(encoding="utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as err:
-            raise InputError(f"not valid JSON: {err}", path=jpath, line=getattr(err, "lineno", None)) from None
+        vj = read_json(jpath, missing="per-video JSON missing")
         try:
             arrows, xs, ys = last_frame_positions(vj)
             last[vid] = LastFrame(width=int(vj["width"]), height=int(vj["height"]), fps=float(vj["fps"]),

@@ -144,6 +144,6 @@ def test_bad_config_is_rejected_before_anything_runs(tmp_path, extracted_build, 
 def test_malformed_json_names_the_line(tmp_path):
     p = tmp_path / "e.json"
     p.write_text('{\n  "experiments": [\n    {"id": "a",}\n  ]\n}\n')
-    with pytest.raises(InputError, match="invalid JSON") as ei:
+    with pytest.raises(InputError, match="not valid JSON") as ei:
         X.load_experiments(p)
     assert ei.value.line == 3

@@ -1,6 +1,5 @@
 """The game: head-on, crossing, groups, walls, and the Nash property of sequential best response."""
 import numpy as np
-import pytest
 
 from pipeline.model.game import (pedestrian_agent, play, robot_agent, solve_perspective)
 from pipeline.model.groups import recognise_groups

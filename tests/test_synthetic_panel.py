@@ -11,7 +11,7 @@ import pytest
 
 from analysis.schema import validate_export
 from analysis.stats import kruskal_wallis
-from analysis.survey_analysis import QUESTIONS, _groups, build_panel, demographics, rates
+from analysis.survey_analysis import _groups, build_panel, demographics, rates
 from survey.simulate import (ResponseModel, marginal_rate, simulate, solve_intercept,
                              synthetic_key, write_panel)
 

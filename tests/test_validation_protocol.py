@@ -5,7 +5,7 @@ import pytest
 from pipeline import validation as V
 from pipeline.errors import InputError
 from pipeline.model.params import load_params
-from scenes.benchmark import BenchmarkFile, load_benchmark, parse, read_benchmark_file
+from scenes.benchmark import BenchmarkFile, parse, read_benchmark_file
 
 # Published constant-velocity ADE/FDE (docs/references.md §3) — our CV row must match ±0.02 m.
 PUBLISHED_CV = {"eth": (1.00, 2.23), "hotel": (0.32, 0.62), "univ": (0.52, 1.17),

@@ -5,13 +5,12 @@ reasons stay in the file for people.
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
 
-from pipeline.errors import InputError
+from pipeline.errors import InputError, read_json
 from pipeline.paths import REPO_ROOT
 
 MODEL_JSON = REPO_ROOT / "scenes" / "model.json"
@@ -52,12 +51,7 @@ def load_params(path: str | Path | None = None) -> ModelParams:
     inconsistent entries.
     """
     path = Path(MODEL_JSON if path is None else path)
-    try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        raise InputError(err.msg, path=path, line=err.lineno) from None
-    except OSError as err:
-        raise InputError(str(err), path=path) from None
+    raw = read_json(path)
     known = {f.name: f for f in fields(ModelParams)}
     kwargs = {}
     for key, entry in raw.items():

@@ -21,12 +21,12 @@ Parameters (with the reason for each value) are in ``scenes/vfh.json``.
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
+from pipeline.errors import read_json
 from pipeline.planners.base import Command, Observation
 from scenes.base import ObstacleMap
 
@@ -90,7 +90,7 @@ class VFHParams:
     @classmethod
     def from_json(cls, path: str | Path = CONFIG_PATH, **overrides) -> "VFHParams":
         """Read ``{"name": {"value": v, "reason": "..."}}`` entries; keyword overrides win."""
-        raw = json.loads(Path(path).read_text(encoding="utf-8"))
+        raw = read_json(path)
         names = {f.name: f.type for f in fields(cls)}
         values = {}
         for key, entry in raw.items():
