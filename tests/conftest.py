@@ -52,3 +52,22 @@ def ucy_eth_root() -> Path:
     from scenes.data import dataset_root
 
     return dataset_root("ucy-eth")
+
+
+@pytest.fixture()
+def study_build(tmp_path, extracted_build):
+    """Factory: ``study_build(experiments)`` → ``(build, config)``, a fresh build folder that shares
+    the session's extracted scenes (read-only symlinks) and an experiment config holding
+    ``experiments`` (a list of dicts), one per line as the committed config is."""
+
+    def make(experiments: list[dict]) -> tuple[Path, Path]:
+        b = tmp_path / "build"
+        b.mkdir()
+        for sub in ("scenes", "tracks"):
+            os.symlink(extracted_build / sub, b / sub)
+        cfg = tmp_path / "experiments.json"
+        cfg.write_text('{\n  "experiments": [\n' + ",\n".join("    " + json.dumps(e) for e in experiments)
+                       + "\n  ]\n}\n")
+        return b, cfg
+
+    return make

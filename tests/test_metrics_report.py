@@ -3,7 +3,6 @@ zara01 experiments × HO/GT/VFH."""
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
 import pandas as pd
@@ -49,15 +48,8 @@ EXPS = [{"id": "m1", "scene": "zara01", "start_s": 180.16, "duration_s": 15.0, "
 
 
 @pytest.fixture()
-def small_study(tmp_path, extracted_build):
-    b = tmp_path / "build"
-    b.mkdir()
-    for sub in ("scenes", "tracks"):
-        os.symlink(extracted_build / sub, b / sub)
-    cfg = tmp_path / "experiments.json"
-    cfg.write_text('{\n  "experiments": [\n' + ",\n".join("    " + json.dumps(e) for e in EXPS)
-                   + "\n  ]\n}\n")
-    return b, cfg
+def small_study(study_build):
+    return study_build(EXPS)
 
 
 def test_metrics_cli_end_to_end(small_study, capsys):

@@ -3,7 +3,6 @@ failing planner that leaves other runs untouched."""
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
 import pandas as pd
@@ -13,7 +12,7 @@ from pipeline import simulate
 from pipeline.errors import run_cli
 from pipeline.planners.base import Command
 
-#: the committed exp2: zara01, 6 people, a cheap window
+#: a cheap zara01 window with 6 people
 EXP = {"id": "cli1", "scene": "zara01", "start_s": 319.28, "duration_s": 15.0, "target": 137}
 
 
@@ -38,15 +37,9 @@ class NaNs(Exploding):
 
 
 @pytest.fixture()
-def build(tmp_path, extracted_build):
+def build(study_build):
     """A fresh build folder sharing the extracted scenes (read-only) of the session."""
-    b = tmp_path / "build"
-    b.mkdir()
-    for sub in ("scenes", "tracks"):
-        os.symlink(extracted_build / sub, b / sub)
-    cfg = tmp_path / "experiments.json"
-    cfg.write_text('{\n  "experiments": [\n    ' + json.dumps(EXP) + "\n  ]\n}\n")
-    return b, cfg
+    return study_build([EXP])
 
 
 def _run(build, cfg, run, *extra):
